@@ -99,7 +99,9 @@ class DispatcherConfig:
     lookahead_s: jobs released up to this far ahead are assigned already.
     park_after_s: an idle AGV goes to a free parking spot after this long.
     stuck_after_s: an AGV with a job and no progress (moved less than
-        ``progress_m``, no job transition) for this long is flagged.
+        ``progress_m``, no job transition) for this long is flagged; an AGV on its
+        way to a parking spot with no progress for this long has its order cancelled
+        (and is sent to the nearest spot free then).
     resend_after_s: an order not yet reflected in the agent's state is sent
         again after this long (the agent ignores an identical re-send).
     stickiness_s: bonus in a round for keeping a pending job on its AGV, so
@@ -112,6 +114,14 @@ class DispatcherConfig:
         most one job per pickup station: a station is one docking spot, and AGVs sent to
         it together queue up in front of it, where in a dead-end pocket (a reel store at
         the end of a corridor) the one inside cannot get out.
+    dropoff_queue: with ``one_per_station``, a round assigns no job whose drop-off
+        station this many AGVs with jobs are bound for already (one at the dock, the
+        rest waiting before it); 0: no limit. Nine AGVs sent to one folder infeed walled
+        each other in, the one at the dock among them.
+    occupied_m: a charger or parking spot with another AGV's last reported position
+        closer than this is taken, whether or not an order holds it (an AGV that has
+        parked keeps its spot after its order ends; sending a second one there leaves it
+        backing off in front of the first for ever).
     """
 
     policy: Policy = Policy.HUNGARIAN
@@ -126,7 +136,16 @@ class DispatcherConfig:
     chores_period_s: float = 1.0
     coordination: bool = True
     one_per_station: bool = True
+    dropoff_queue: int = 2
+    occupied_m: float = 0.75
     weights: CostWeights = field(default_factory=CostWeights)
+
+    def __post_init__(self) -> None:
+        if self.dropoff_queue < 0:
+            raise ValueError(f"dropoff_queue must be >= 0 (0: no limit), got "
+                             f"{self.dropoff_queue}")
+        if not self.occupied_m >= 0:
+            raise ValueError(f"occupied_m must be >= 0 m, got {self.occupied_m}")
 
 
 @dataclass(frozen=True)
@@ -176,7 +195,7 @@ class Dispatcher:
         self.now = start_time
         self.counters = {"rounds": 0, "assignments": 0, "reassignments": 0, "stuck_events": 0,
                          "agents_lost": 0, "recoveries": 0, "orders_rejected": 0,
-                         "evacuations": 0}
+                         "evacuations": 0, "parking_abandoned": 0}
         self._recover_from_store()
 
     # ================================================================ job API
@@ -362,10 +381,12 @@ class Dispatcher:
 
     def _one_per_station(self, jobs: list[Job], pending: dict[str, str]) -> list[Job]:
         """The round's jobs (in their order) less those whose pickup station is taken (see
-        :attr:`DispatcherConfig.one_per_station`) by an AGV driving a job there; of several
-        jobs that pick up at one free station, the pending ones (their AGVs are about to
-        drive there), else the most urgent (priority, release time, id)."""
+        :attr:`DispatcherConfig.one_per_station`) by an AGV driving a job there, and those
+        whose drop-off station has ``dropoff_queue`` AGVs bound for it already; of several
+        jobs for one free station, the pending ones (their AGVs are about to drive there),
+        else the most urgent (priority, release time, id)."""
         busy: set[str] = set()
+        bound: dict[str, int] = {}
         for record in self._agvs.values():
             if record.mode is not AgvMode.JOB or record.job_id is None:
                 continue
@@ -374,6 +395,8 @@ class Dispatcher:
                 busy.add(job.dropoff)
             elif job.state in (JobState.ASSIGNED, JobState.TO_PICKUP, JobState.PICKING):
                 busy.add(job.pickup)
+            if job.is_open:
+                bound[job.dropoff] = bound.get(job.dropoff, 0) + 1
         by_station: dict[str, list[Job]] = {}
         for job in jobs:
             if job.pickup not in busy:
@@ -382,9 +405,22 @@ class Dispatcher:
         for station_jobs in by_station.values():
             # a pending job keeps its station: its AGV is about to drive there
             held = {j.id for j in station_jobs if j.id in pending}
-            kept |= held or {min(station_jobs, key=lambda j: (-j.priority, j.release_time,
-                                                                 j.id)).id}
+            kept |= held or {min(station_jobs, key=self._urgency).id}
+        queue = self.config.dropoff_queue
+        if queue > 0:
+            # pending jobs first, then by urgency: each takes a place at its drop-off
+            for job in sorted((j for j in jobs if j.id in kept),
+                              key=lambda j: (j.id not in pending, *self._urgency(j))):
+                if bound.get(job.dropoff, 0) >= queue:
+                    kept.discard(job.id)
+                else:
+                    bound[job.dropoff] = bound.get(job.dropoff, 0) + 1
         return [j for j in jobs if j.id in kept]
+
+    @staticmethod
+    def _urgency(job: Job) -> tuple[int, float, str]:
+        """Which of two jobs goes first: higher priority, then released earlier, then id."""
+        return (-job.priority, job.release_time, job.id)
 
     def _snapshot(self, record: AgvRecord, now: float) -> AgvSnapshot | None:
         """The AGV as a round sees it, or None if it cannot take a job."""
@@ -447,13 +483,19 @@ class Dispatcher:
                      < 0.5).any())
 
     def _free_station(self, stations: Iterable[Station], record: AgvRecord) -> Station | None:
-        """The nearest station of a kind that no other AGV holds, by grid travel."""
-        held = {r.reserved for r in self._agvs.values() if r.id != record.id}
+        """The nearest station of a kind that no other AGV holds or stands on, by grid
+        travel."""
+        others = [r for r in self._agvs.values() if r.id != record.id]
+        held = {r.reserved for r in others}
+        taken = [r.pose[:2] for r in others if r.pose is not None]
         assert record.pose is not None
         here = self._cell(*record.pose[:2])
         best: tuple[float, str, Station] | None = None
+        near = self.config.occupied_m
         for station in stations:
-            if station.name in held:
+            sx, sy = station.pose.x, station.pose.y
+            if station.name in held or any(math.hypot(x - sx, y - sy) < near
+                                           for x, y in taken):
                 continue
             dist = self.travel.distance_m(here, self._cells[station.name])
             if math.isfinite(dist) and (best is None or (dist, station.name) < best[:2]):
@@ -493,6 +535,7 @@ class Dispatcher:
                        OrderKind.PARK: AgvMode.PARKING, OrderKind.MOVE: AgvMode.MOVING}[kind]
         record.agent_free = False
         record.progress_at, record.progress_pose, record.stuck_flagged = now, record.pose, False
+        record.best_left_m = math.inf
         self._outbox.append(Outgoing(record.id, Subtopic.ORDER, order))
 
     def send_move(self, serial: str, goals: Sequence[tuple[str, float, float]], *,
@@ -666,6 +709,9 @@ class Dispatcher:
 
     # ------------------------------------------------------------ watchdog
     def _watch_progress(self, record: AgvRecord, now: float) -> None:
+        if record.mode is AgvMode.PARKING:
+            self._watch_parking(record, now)
+            return
         if record.mode is not AgvMode.JOB or record.pose is None:
             return
         last = record.progress_pose
@@ -685,6 +731,30 @@ class Dispatcher:
             self._event(now, "stuck", f"{record.id} made no progress for "
                         f"{now - record.progress_at:.0f} s on {record.job_id}", level="warn",
                         agv_id=record.id, job_id=record.job_id)
+
+    def _watch_parking(self, record: AgvRecord, now: float) -> None:
+        """A way to a parking spot that stays blocked (a person, a pallet, an AGV in the
+        way) is given up: progress is the way left (grid travel) falling by
+        ``progress_m``, which backing off and coming again does not fake. The AGV, idle
+        again, is sent to the nearest spot free then."""
+        if record.pose is None or record.reserved is None:
+            return
+        x, y = record.pose[:2]
+        left = self.travel.distance_m(self._cell(x, y), self._cells[record.reserved])
+        if not math.isfinite(left):                 # off the travel grid (hugging a wall)
+            spot = self.site.station(record.reserved).pose
+            left = math.hypot(spot.x - x, spot.y - y)
+        if left < record.best_left_m - self.config.progress_m:
+            record.best_left_m, record.progress_at = left, now
+            return
+        if (now - record.progress_at > self.config.stuck_after_s
+                and now - record.cancel_sent_at > self.config.resend_after_s):
+            self.counters["parking_abandoned"] += 1
+            self._event(now, "parking_abandoned", f"{record.id} made no progress to "
+                        f"{record.reserved} for {now - record.progress_at:.0f} s: order "
+                        "cancelled", level="warn", agv_id=record.id)
+            self._send_cancel(record, now)
+            record.progress_at = now
 
     # ------------------------------------------------------------ recovery
     def _recover_from_store(self) -> None:

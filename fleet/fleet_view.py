@@ -77,6 +77,7 @@ class AgvRecord:
     idle_since: float = 0.0
     progress_at: float = 0.0
     progress_pose: Pose | None = None
+    best_left_m: float = math.inf          # on the way to a spot: the least way left yet
     stuck_flagged: bool = False
     errors: tuple[str, ...] = field(default_factory=tuple)
 

@@ -299,6 +299,7 @@ class FleetRunner:
             deadlocks_resolved=self.dispatcher.traffic.deadlocks_resolved,
             extra={"deadlocks_detected": float(self.dispatcher.traffic.deadlocks_detected),
                    "evacuations": float(c["evacuations"]),
+                   "parking_abandoned": float(c["parking_abandoned"]),
                    "zone_leases": float(self.dispatcher.traffic.zones.granted_count)})
 
 def run_digest(site: Site, config: RunConfig) -> str:

@@ -439,6 +439,7 @@ class WorldNode:
                            yields=counters.get("yields", 0), extra={
                 "deadlocks_detected": float(counters["deadlocks_detected"]),
                 "evacuations": float(counters.get("evacuations", 0)),
+                "parking_abandoned": float(counters.get("parking_abandoned", 0)),
                 "zone_leases": float(counters["zone_leases"])})
         self.kpis = kpis
         self.digest = self.ledger.digest(kpis)

@@ -11,6 +11,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
 from fleet.dispatcher import Dispatcher, DispatcherConfig
@@ -182,17 +183,22 @@ def test_a_low_battery_sends_the_agv_to_the_charger(tmp_path: Path) -> None:
         runner.close()
 
 
+def _parked_at(runner: FleetRunner, spots: tuple[tuple[float, float], ...]) -> dict[str, int]:
+    """Which spot (index) each idle AGV stands on."""
+    out = {}
+    for agv_id, ctl in runner.controllers.items():
+        x, y, _ = ctl.pose
+        near = [k for k, (px, py) in enumerate(spots) if math.hypot(x - px, y - py) < 0.6]
+        if near and ctl.status() == "idle":
+            out[agv_id] = near[0]
+    return out
+
+
 def test_idle_agvs_go_to_free_parking_spots_one_each(runner: FleetRunner) -> None:
     spots = ((4.0, 8.0), (6.0, 8.0))
 
     def parked() -> set[int]:
-        out = set()
-        for ctl in runner.controllers.values():
-            x, y, _ = ctl.pose
-            near = [k for k, (px, py) in enumerate(spots) if math.hypot(x - px, y - py) < 0.6]
-            if near and ctl.status() == "idle":
-                out.add(near[0])
-        return out
+        return set(_parked_at(runner, spots).values())
 
     _run_until(runner, lambda: parked() == {0, 1}, 180.0)
     assert parked() == {0, 1}
@@ -227,3 +233,84 @@ def test_without_the_station_rule_both_agvs_head_for_the_same_pickup(tmp_path: P
         assert r.store.get(b.id).state is not JobState.QUEUED
     finally:
         r.close()
+
+
+def test_a_spot_another_agv_stands_on_is_not_free(tmp_path: Path) -> None:
+    # v2 stands on P1 from the start (no order holds the spot); P1 is v1's nearest spot,
+    # and sending it there would leave it backing off in front of v2 for ever
+    site = _site(agvs=[{"id": "v1", "start": [4.0, 5.0, 0.0]},
+                       {"id": "v2", "start": [4.0, 8.0, 0.0]}])
+    runner = FleetRunner(site, RunConfig(agvs=2, hours=1.0, store_path=tmp_path / "j.db"))
+    try:
+        runner.start()
+        spots = ((4.0, 8.0), (6.0, 8.0))
+        _run_until(runner, lambda: _parked_at(runner, spots) == {"v1": 1, "v2": 0}, 120.0)
+        assert _parked_at(runner, spots) == {"v1": 1, "v2": 0}
+        assert runner.world.collisions == []
+    finally:
+        runner.close()
+
+
+def test_a_way_to_a_spot_that_stays_blocked_is_given_up(tmp_path: Path) -> None:
+    # P1 at the end of a 1.5 m dead-end corridor, v2 parked on P2 in its mouth: v1, sent to
+    # P1 (P2 is taken), cannot get past (no coordination: v2 never makes way)
+    stations = [{"name": "P1", "kind": "parking", "pose": [3.5, 9.0, 0.0]},
+                {"name": "P2", "kind": "parking", "pose": [3.5, 6.25, 0.0]},
+                {"name": "A", "kind": "paper_roll_store", "pose": [15.0, 2.0, 0.0]}]
+    site = site_from_data({
+        "name": "corridor",
+        "map": {"resolution": 0.25, "size_m": [20.0, 10.0],
+                "obstacles": [[2.5, 5.0, 2.75, 10.0], [4.25, 5.0, 4.5, 10.0]]},
+        "stations": stations,
+        "fleet": {"payload_kg": 1000, "agvs": [{"id": "v1", "start": [10.0, 3.0, 0.0]},
+                                                {"id": "v2", "start": [3.5, 6.25, 1.5708]}]},
+    }, source="<corridor>")
+    config = RunConfig(agvs=2, hours=1.0, store_path=tmp_path / "j.db", coordination=False,
+                       dispatcher=DispatcherConfig(stuck_after_s=30.0))
+    runner = FleetRunner(site, config)
+    try:
+        runner.start()
+        counters = runner.dispatcher.counters
+        _run_until(runner, lambda: counters["parking_abandoned"] >= 1, 150.0)
+        assert counters["parking_abandoned"] >= 1
+        events = [e for e in runner.dispatcher.take_events() if e.kind == "parking_abandoned"]
+        assert events and events[0].agv_id == "v1" and "P1" in events[0].text
+        # the cancel reaches v1: it stops driving at P1 and is idle again
+        _run_until(runner, lambda: runner.controllers["v1"].status() == "idle", 170.0)
+        assert runner.controllers["v1"].status() == "idle"
+        assert math.hypot(*(np.subtract(runner.controllers["v1"].pose[:2], (3.5, 9.0)))) > 2.0
+        assert runner.world.collisions == []
+    finally:
+        runner.close()
+
+
+def test_a_dropoff_station_takes_only_dropoff_queue_agvs_at_once(tmp_path: Path) -> None:
+    config = RunConfig(agvs=2, hours=1.0, store_path=tmp_path / "jobs.db",
+                       dispatcher=replace(DispatcherConfig(), dropoff_queue=1))
+    r = FleetRunner(_site(), config)
+    r.start()
+    try:
+        r.step()
+        store = r.store
+        first = r.dispatcher.submit(_job(pickup="A", dropoff="B"), at=r.last.t).job
+        second = r.dispatcher.submit(_job(pickup="C", dropoff="B"), at=r.last.t).job
+        _run_until(r, lambda: store.get(first.id).state is JobState.TO_PICKUP
+                   or store.get(second.id).state is JobState.TO_PICKUP, 60.0)
+        states = {store.get(first.id).state, store.get(second.id).state}
+        assert states == {JobState.TO_PICKUP, JobState.QUEUED}
+        waiting = first if store.get(first.id).state is JobState.QUEUED else second
+        going = second if waiting is first else first
+        # the waiting job is assigned only once the other has left B's queue (done)
+        _run_until(r, lambda: store.get(waiting.id).state is not JobState.QUEUED, 400.0)
+        assert store.get(going.id).state is JobState.DONE
+        _run_until(r, lambda: store.get(waiting.id).state is JobState.DONE, 700.0)
+        assert store.get(waiting.id).state is JobState.DONE
+    finally:
+        r.close()
+
+
+def test_a_bad_dispatcher_config_is_refused_with_the_field_named() -> None:
+    with pytest.raises(ValueError, match="dropoff_queue"):
+        DispatcherConfig(dropoff_queue=-1)
+    with pytest.raises(ValueError, match="occupied_m"):
+        DispatcherConfig(occupied_m=float("nan"))
