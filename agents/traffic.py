@@ -48,10 +48,10 @@ Units: metres, seconds of site time.
 
 from __future__ import annotations
 
-import itertools
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Literal, Protocol
 
 import numpy as np
@@ -59,10 +59,11 @@ import numpy.typing as npt
 from scipy import ndimage
 
 from agents.controller import AgentController
-from agents.traffic_kernel import closest_approach
+from agents.traffic_kernel import closest_approach, far_from_polyline
+from fleet.polygon_kernel import points_in_polygon
 from fleet.protocol.vda5050 import Action, ActionStatus
 from fleet.site import Site
-from fleet.traffic import Rank, ZoneGeometry, points_in_polygon, rank_key
+from fleet.traffic import Rank, ZoneGeometry, rank_key
 from planner.distance_field import distance_field
 from planner.grid import GridMap
 
@@ -100,6 +101,7 @@ class TrafficConfig:
     decel_mps2: float = 0.4        # to know when to stop (the AGVs' braking)
     clear_after_s: float = 2.0     # a conflict ends this long after its geometry has gone
     ring_m: float = 1.5            # a pathless AGV is blocked by those this close (gap)
+    evacuation_s: float = 20.0     # a deadlock's refuge is kept this long, whatever else
 
 
 class LeaseClient(Protocol):
@@ -169,6 +171,15 @@ class Intent:
     zones_held: frozenset[str] = frozenset()
     zones_wanted: frozenset[str] = frozenset()
 
+    @cached_property
+    def box(self) -> tuple[float, float, float, float]:
+        """The bounding box of ``path`` (of the position without one: what a conflict check
+        takes for a path of fewer than two points): x0, y0, x1, y1 m."""
+        if len(self.path) < 2:
+            return (self.x, self.y, self.x, self.y)
+        lo, hi = self.path.min(axis=0), self.path.max(axis=0)
+        return (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]))
+
 
 Decision = Literal["go", "hold", "refuge"]
 
@@ -216,6 +227,7 @@ class TrafficAgent:
     _no_refuge: bool = False
     _wanted: frozenset[str] = frozenset()
     _intent: Intent | None = None
+    _evacuating_until: float = -math.inf
 
     @property
     def id(self) -> str:
@@ -304,6 +316,9 @@ class TrafficAgent:
         if not me.active:
             # no order: stay out of the others' way, nothing else
             self._give_back(ops.releases, served=lease is not None)
+            if self._evacuating(t):
+                self.waits_for = ()
+                return self._mode
             blocked = self._blocking_whom(me, others)
             if blocked is None and self._mode != "go":
                 self._start(t, "go", "", None)
@@ -333,10 +348,16 @@ class TrafficAgent:
                     # who is in there will come out this way: wait clear of their routes
                     holders = [p for p in others if p.zones_held & self._wanted]
                     if any(self._in_route_of(me, p) for p in holders):
-                        goal = self._refuge_from(me, holders)
-                        if goal is not None:
-                            decision = "refuge"
-                            reason += " clear of " + ", ".join(p.id for p in holders)
+                        clear = reason + " clear of " + ", ".join(p.id for p in holders)
+                        goal = None if self._going(clear) else self._refuge_from(me, holders)
+                        if goal is not None or self._going(clear):
+                            decision, reason = "refuge", clear
+        if self._evacuating(t):
+            # the dispatcher's way out of a deadlock: kept for evacuation_s, or the next
+            # period's rules (which saw no way out) would call the AGV straight back; it
+            # waits for nobody meanwhile, so the cycle is gone from the graph
+            self.waits_for = ()
+            return self._mode
         # conflicts with other AGVs
         for peer in others:
             if decision == "refuge":
@@ -347,9 +368,10 @@ class TrafficAgent:
             kind, where_s = verdict
             waits.add(peer.id)
             if kind == "refuge":
-                found = self._refuge(me, peer)
-                if found is not None:
-                    decision, reason, goal = "refuge", f"yielding to {peer.id}", found
+                why = f"yielding to {peer.id}"
+                found = None if self._going(why) else self._refuge(me, peer)
+                if found is not None or self._going(why):
+                    decision, reason, goal = "refuge", why, found
                     self._no_refuge = False
                     break
                 self._no_refuge = True
@@ -386,9 +408,20 @@ class TrafficAgent:
             return False
         self._start(t, "refuge", "breaking a deadlock with " + ", ".join(sorted(away_from)),
                     goal)
+        self._evacuating_until = t + self.config.evacuation_s
         return True
 
+    def _evacuating(self, t: float) -> bool:
+        """Whether the AGV keeps to the refuge :meth:`evacuate` sent it to."""
+        return self._mode == "refuge" and t < self._evacuating_until
+
     # ----------------------------------------------------------- the control
+    def _going(self, reason: str) -> bool:
+        """Whether the AGV is on its way to (or at) a refuge for ``reason`` already: it keeps
+        that refuge (:meth:`update` starts a new one only for a new reason), and a search
+        for another would be wasted."""
+        return self._mode == "refuge" and self._reason == reason
+
     def _start(self, t: float, mode: Decision, reason: str,
                goal: tuple[float, float] | None) -> None:
         ctl = self.controller
@@ -537,6 +570,10 @@ class TrafficAgent:
         if math.hypot(peer.x - me.x, peer.y - me.y) > reach:
             return None
         room = me.radius + peer.radius + self.config.gap_m
+        a, b = me.box, peer.box
+        if (a[0] - b[2] >= room or b[0] - a[2] >= room or a[1] - b[3] >= room
+                or b[1] - a[3] >= room):
+            return None     # the boxes are this far apart: so are the paths
         theirs = peer.path if len(peer.path) >= 2 else np.array([[peer.x, peer.y]])
         close = closest_approach(me.path, theirs)
         if close is None or close[0] >= room or not self._narrow(close[3], me, peer) or (
@@ -615,17 +652,24 @@ class TrafficAgent:
         window = GridMap.from_blocked(blocked, resolution=res, origin=(0.0, 0.0, 0.0))
         dist = distance_field(window, (start[0] - x0, start[1] - y0))
         ok = np.isfinite(dist) & (dist <= self.config.refuge_radius_m)
+        # the clearance tests only for the cells within reach (a fraction of the window)
+        candidates = np.flatnonzero(ok)
+        px, py = cx.ravel()[candidates], cy.ravel()[candidates]
+        keep = np.ones(len(candidates), dtype=bool)
         room = me.radius + self.config.gap_m
         for peer in away:
             pts = peer.route if len(peer.route) >= 2 else np.array([[peer.x, peer.y]])
-            ok &= _far_from_polyline(cx, cy, pts, room + peer.radius)
-        candidates = np.flatnonzero(ok)
-        if len(candidates):
-            flat = np.column_stack([cx.ravel()[candidates], cy.ravel()[candidates]])
-            for zone in self.tmap.zones:
-                inside = points_in_polygon(flat, zone.polygon, me.radius)
-                ok.ravel()[candidates[inside]] = False
-        if not ok.any():
+            keep &= far_from_polyline(px, py, pts, room + peer.radius)
+        for zone in self.tmap.zones:
+            box = (keep & (px >= zone.lo[0] - me.radius) & (px <= zone.hi[0] + me.radius)
+                   & (py >= zone.lo[1] - me.radius) & (py <= zone.hi[1] + me.radius))
+            if box.any():
+                idx = np.flatnonzero(box)
+                inside = points_in_polygon(np.column_stack((px[idx], py[idx])),
+                                           zone.polygon, me.radius)
+                keep[idx[inside]] = False
+        ok.ravel()[candidates[~keep]] = False
+        if not keep.any():
             return None
         narrow = self.tmap.width[y0:y1, x0:x1] < 2 * me.radius + self.config.gap_m / 2
         cost = np.where(ok, dist + np.where(narrow, self.config.narrow_penalty_m, 0.0), np.inf)
@@ -679,17 +723,3 @@ def _sample(path: FloatArray, step: float) -> tuple[FloatArray, FloatArray]:
 def _following(da: FloatArray, db: FloatArray) -> bool:
     """Two AGVs going the same way (one behind the other) are no conflict."""
     return float(da @ db) > 0.7
-
-
-def _far_from_polyline(cx: FloatArray, cy: FloatArray, pts: FloatArray,
-                       room: float) -> npt.NDArray[np.bool_]:
-    """Which grid points (cx, cy) are at least ``room`` m from the polyline ``pts``."""
-    far = np.ones(cx.shape, dtype=bool)
-    if len(pts) == 1:
-        return np.asarray(np.hypot(cx - pts[0, 0], cy - pts[0, 1]) >= room)
-    for a, b in itertools.pairwise(pts):
-        ab = b - a
-        denom = max(float(ab @ ab), 1e-12)
-        t = np.clip(((cx - a[0]) * ab[0] + (cy - a[1]) * ab[1]) / denom, 0.0, 1.0)
-        far &= np.hypot(cx - (a[0] + t * ab[0]), cy - (a[1] + t * ab[1])) >= room
-    return far

@@ -1,7 +1,9 @@
-"""Compiled geometry of the traffic layer: the closest approach of two polylines.
+"""Compiled geometry of the traffic layer: the closest approach of two polylines, and
+which points keep clear of a polyline.
 
 Exact segment-to-segment distances (Ericson, *Real-Time Collision Detection*,
-5.1.9), so a conflict check costs a few microseconds however long the paths.
+5.1.9), so a conflict check costs a few microseconds however long the paths; the
+clearance test of a refuge search runs over thousands of grid points at once.
 """
 
 from __future__ import annotations
@@ -12,7 +14,7 @@ import numba
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["closest_approach"]
+__all__ = ["closest_approach", "far_from_polyline"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -97,3 +99,35 @@ def closest_approach(a: FloatArray, b: FloatArray
     _closest_kernel(np.ascontiguousarray(a, dtype=np.float64),
                     np.ascontiguousarray(b, dtype=np.float64), out)
     return (float(out[0]), float(out[1]), float(out[2]), out[3:5], out[5:7], out[7:9])
+
+
+@numba.njit(cache=True)
+def _far_kernel(px: FloatArray, py: FloatArray, pts: FloatArray, room: float,
+                out: npt.NDArray[np.bool_]) -> None:
+    n = pts.shape[0]
+    for k in range(px.shape[0]):
+        x, y = px[k], py[k]
+        far = True
+        if n == 1:
+            far = math.hypot(x - pts[0, 0], y - pts[0, 1]) >= room
+        for i in range(n - 1):
+            ax, ay = pts[i, 0], pts[i, 1]
+            abx, aby = pts[i + 1, 0] - ax, pts[i + 1, 1] - ay
+            t = ((x - ax) * abx + (y - ay) * aby) / max(abx * abx + aby * aby, 1e-12)
+            t = min(max(t, 0.0), 1.0)
+            if math.hypot(x - (ax + t * abx), y - (ay + t * aby)) < room:
+                far = False
+                break
+        out[k] = far
+
+
+def far_from_polyline(px: FloatArray, py: FloatArray, pts: FloatArray,
+                      room: float) -> npt.NDArray[np.bool_]:
+    """Which points (``px[k]``, ``py[k]``) m lie at least ``room`` m from the polyline
+    ``pts`` (K, 2) m (one point counts as a polyline; none: every point is far)."""
+    out = np.ones(len(px), dtype=np.bool_)
+    if len(pts):
+        _far_kernel(np.ascontiguousarray(px, dtype=np.float64),
+                    np.ascontiguousarray(py, dtype=np.float64),
+                    np.ascontiguousarray(pts, dtype=np.float64), float(room), out)
+    return out

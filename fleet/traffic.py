@@ -32,6 +32,7 @@ import networkx as nx
 import numpy as np
 import numpy.typing as npt
 
+from fleet.polygon_kernel import points_in_polygon
 from fleet.site import Zone, ZoneKind
 
 __all__ = [
@@ -97,27 +98,6 @@ class ZoneGeometry:
         """+1 or -1: which way along the zone's axis a motion (dx, dy) goes (0: across)."""
         along = dx * self.axis[0] + dy * self.axis[1]
         return 0 if abs(along) < 1e-9 else (1 if along > 0 else -1)
-
-
-def points_in_polygon(pts: npt.NDArray[np.float64], poly: npt.NDArray[np.float64],
-                      margin: float = 0.0) -> npt.NDArray[np.bool_]:
-    """Which of ``pts`` (N, 2) lie inside ``poly`` (K, 2) or within ``margin`` m of its edges."""
-    x, y = pts[:, 0:1], pts[:, 1:2]
-    a = poly
-    b = np.roll(poly, -1, axis=0)
-    # even-odd rule
-    crosses = ((a[:, 1] > y) != (b[:, 1] > y)) & (
-        x < (b[:, 0] - a[:, 0]) * (y - a[:, 1]) / (b[:, 1] - a[:, 1] + 1e-300) + a[:, 0])
-    inside: npt.NDArray[np.bool_] = (np.count_nonzero(crosses, axis=1) % 2) == 1
-    if margin > 0:
-        ab = b - a
-        t = np.clip(((pts[:, None, 0] - a[:, 0]) * ab[:, 0] + (pts[:, None, 1] - a[:, 1])
-                     * ab[:, 1]) / np.maximum((ab ** 2).sum(axis=1), 1e-300), 0.0, 1.0)
-        cx = a[:, 0] + t * ab[:, 0]
-        cy = a[:, 1] + t * ab[:, 1]
-        near = np.hypot(pts[:, None, 0] - cx, pts[:, None, 1] - cy).min(axis=1) <= margin
-        inside |= near
-    return inside
 
 
 @dataclass(frozen=True)
