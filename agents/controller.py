@@ -588,6 +588,13 @@ class AgentController:
         return (self._v, self._w)
 
     @property
+    def detour_failed(self) -> bool:
+        """Whether the last refuge was given up: its planner found no way there."""
+        d = self._detour
+        return (d is not None and d.done and d.decision is not None
+                and d.decision.mode != "arrived")
+
+    @property
     def detouring(self) -> bool:
         """Whether the AGV is on its way to a refuge (not yet there)."""
         return self._detour is not None and not self._detour.done

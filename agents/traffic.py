@@ -84,6 +84,9 @@ the other AGVs of the cycle, comma-separated)."""
 
 FloatArray = npt.NDArray[np.float64]
 
+_DWELLING = frozenset({"picking", "dropping", "charging"})
+"""Controller statuses of an AGV that stands still on purpose."""
+
 
 @dataclass(frozen=True)
 class TrafficConfig:
@@ -385,7 +388,9 @@ class TrafficAgent:
         # refuge, whoever stands close around it (the queue behind it, when it must back
         # out of a dock), so that the graph's cycle takes in the ones that can move
         to_refuge = decision == "refuge" and self._mode == "refuge"
-        if abs(ctl.velocity[0]) > 0.02 or not (decision == "go" or to_refuge):
+        if (abs(ctl.velocity[0]) > 0.02 or not (decision == "go" or to_refuge)
+                or ctl.status() in _DWELLING):
+            # (one picking or dropping is not blocked: its queue would make a false cycle)
             self._still_since = math.inf
         elif self._still_since == math.inf:
             self._still_since = t
@@ -412,8 +417,11 @@ class TrafficAgent:
         return True
 
     def _evacuating(self, t: float) -> bool:
-        """Whether the AGV keeps to the refuge :meth:`evacuate` sent it to."""
-        return self._mode == "refuge" and t < self._evacuating_until
+        """Whether the AGV keeps to the refuge :meth:`evacuate` sent it to (not once it
+        finds no way there: then the cycle must stay in the graph, so that the dispatcher
+        sends another AGV of it)."""
+        return (self._mode == "refuge" and t < self._evacuating_until
+                and not self.controller.detour_failed)
 
     # ----------------------------------------------------------- the control
     def _going(self, reason: str) -> bool:

@@ -287,25 +287,32 @@ class FleetTraffic:
 
     ``resolve(now)`` looks for deadlocks (cycles of the wait-for graph) and
     returns one :class:`Evacuation` per new deadlock: its lowest-ranked AGV
-    goes to a refuge. A deadlock counts as resolved when its cycle has gone
-    within ``resolve_within_s``; one still there then is instructed again
-    (with the next-lowest AGV) and counts as unresolved if it outlives
-    ``give_up_s``.
+    goes to a refuge. One still there ``resolve_within_s / 4`` later is
+    instructed again, with the next AGV of the cycle in turn, and counts as
+    unresolved if it outlives ``give_up_s``. A deadlock counts as resolved once
+    its cycle has stayed gone for ``recur_s``: a cycle that forms again sooner
+    (the AGV sent away came back to the same place) is the same deadlock, and
+    its next instruction goes to the next AGV, not to the same one again.
     """
 
     def __init__(self, zones: Iterable[Zone], *, resolve_within_s: float = 60.0,
-                 settle_s: float = 3.0, give_up_s: float = 120.0) -> None:
+                 settle_s: float = 3.0, give_up_s: float = 120.0,
+                 recur_s: float = 60.0) -> None:
         self.zones = ZoneManager(zones)
         self.waits = WaitForGraph()
         self.ranks: dict[str, Rank] = {}
         self.resolve_within_s = resolve_within_s
         self.settle_s = settle_s
         self.give_up_s = give_up_s
+        self.recur_s = recur_s
         self.deadlocks_detected = 0
         self.deadlocks_resolved = 0
         self.deadlocks_unresolved = 0
         self._open: dict[tuple[str, ...], tuple[float, float, int]] = {}  # first, last, tries
         self._seen: dict[tuple[str, ...], float] = {}
+        # cycles gone, not yet for recur_s: their entry and when they went
+        self._gone: dict[tuple[str, ...], tuple[tuple[float, float, int], float]] = {}
+        self._given_up: set[tuple[str, ...]] = set()   # counted as unresolved already
         self._blockers: dict[str, tuple[str, ...]] = {}
 
     def serve(self, agv_id: str, releases: Iterable[str], chain: Sequence[tuple[str, int]], *,
@@ -351,27 +358,34 @@ class FleetTraffic:
         current = {tuple(c) for c in self.waits.cycles()}
         for cycle in list(self._open):
             if cycle not in current:
-                first, _, _ = self._open.pop(cycle)
+                self._gone[cycle] = (self._open.pop(cycle), now)
+        for cycle, (kept, went) in list(self._gone.items()):
+            if cycle in current:               # back again: the same deadlock goes on
+                self._open[cycle] = kept
+                del self._gone[cycle]
+            elif now - went >= self.recur_s:
+                del self._gone[cycle]
                 self.deadlocks_resolved += 1
         for cycle in sorted(current):
             # a cycle must stand for settle_s before it is a deadlock (waits come and go)
             seen = self._seen.setdefault(cycle, now)
-            if now - seen < self.settle_s:
+            if now - seen < self.settle_s and cycle not in self._open:
                 continue
             entry = self._open.get(cycle)
             if entry is None:
                 self.deadlocks_detected += 1
                 entry = (now, -math.inf, 0)
             first, last, tries = entry
-            if now - first > self.give_up_s and tries >= 0:
-                self.deadlocks_unresolved += 1
-                entry = (first, last, -1)          # counted once; keep trying all the same
+            if now - first > self.give_up_s and cycle not in self._given_up:
+                self.deadlocks_unresolved += 1     # counted once; keep trying all the same
+                self._given_up.add(cycle)
             if now - last >= self.resolve_within_s / 4:
                 ranked = sorted(cycle, key=lambda a: self.ranks.get(a, (0, math.inf, a)),
                                 reverse=True)
-                who = ranked[abs(entry[2]) % len(ranked)] if entry[2] >= 0 else ranked[0]
+                who = ranked[tries % len(ranked)]
                 out.append(Evacuation(who, tuple(a for a in cycle if a != who), cycle))
-                entry = (first, now, entry[2] + 1 if entry[2] >= 0 else entry[2])
+                entry = (first, now, tries + 1)
             self._open[cycle] = entry
         self._seen = {c: t for c, t in self._seen.items() if c in current}
+        self._given_up &= set(self._open) | set(self._gone)
         return out

@@ -79,3 +79,29 @@ def test_the_desk_adds_zone_holders_to_whom_a_waiting_agv_waits_for() -> None:
     desk.report("b", [], rank_key(0, 0.0, "b"))
     desk.report("a", ["b"], rank_key(0, None, "a"))
     assert [sorted(c) for c in desk.waits.cycles()] == [["a", "b"]]
+
+
+def test_a_deadlock_that_forms_again_soon_is_the_same_and_the_next_agv_moves() -> None:
+    desk = FleetTraffic([], resolve_within_s=60.0, settle_s=3.0, recur_s=60.0)
+    ranks = {"a": rank_key(5, None, "a"), "b": rank_key(0, None, "b")}   # b ranks lower
+
+    def waits(cycle: bool) -> None:
+        desk.report("a", ["b"] if cycle else [], ranks["a"])
+        desk.report("b", ["a"] if cycle else [], ranks["b"])
+
+    waits(True)
+    assert desk.resolve(0.0) == []                   # settling
+    first = desk.resolve(3.0)
+    assert [e.agv_id for e in first] == ["b"]        # the lower rank goes first
+    waits(False)                                     # b went to its refuge ...
+    assert desk.resolve(10.0) == []
+    waits(True)                                      # ... and came back: same deadlock
+    assert desk.resolve(12.0) == []                  # instructed 9 s ago: not yet again
+    again = desk.resolve(18.0)
+    assert [e.agv_id for e in again] == ["a"]        # this time the other one
+    assert (desk.deadlocks_detected, desk.deadlocks_resolved) == (1, 0)
+    waits(False)
+    desk.resolve(20.0)
+    assert desk.deadlocks_resolved == 0              # not gone for recur_s yet
+    desk.resolve(80.0)
+    assert (desk.deadlocks_detected, desk.deadlocks_resolved) == (1, 1)
