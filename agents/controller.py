@@ -734,10 +734,19 @@ class AgentController:
         self._t = t
 
     def _brake(self) -> tuple[float, float]:
+        """Stop as fast as the limits allow, along the arc the AGV drives (its present
+        curvature): the arc the DWA chose is the one it knows it can stop on (admissible
+        velocities), while braking straight ahead out of a bend (an order cancelled
+        in the turn) ran an AGV into a wall."""
         if self._v == 0.0 and self._w == 0.0:
             return (0.0, 0.0)  # standing: what limit_command would give, without its checks
         d = self.fusion.dwa
-        return limit_command(0.0, 0.0, self._v, self._w, dt=d.control_period,
+        v_target, w_target = 0.0, 0.0
+        if abs(self._v) > self.config.still_speed:
+            step = d.max_accel * d.control_period
+            v_target = math.copysign(max(abs(self._v) - step, 0.0), self._v)
+            w_target = self._w / self._v * v_target
+        return limit_command(v_target, w_target, self._v, self._w, dt=d.control_period,
                              max_accel=d.max_accel, max_yaw_accel=d.max_yaw_accel,
                              v_range=(min(d.min_speed, -self.fusion.back_off_speed_mps),
                                       d.max_speed), max_yaw_rate=d.max_yaw_rate)

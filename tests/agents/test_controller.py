@@ -218,3 +218,17 @@ def test_a_custom_instant_handler_is_called() -> None:
     assert calls == ["2.0"] and ctl.held == "going to refuge"
     assert ctl.order_context.action_status("r1") is ActionStatus.RUNNING
     assert np.isfinite(ctl.battery_percent())
+
+
+def test_a_hold_in_a_bend_brakes_along_the_arc_the_agv_drives() -> None:
+    ctl = _controller()
+    _long_order(ctl)
+    ctl.step(0.1, Observation(START))
+    ctl.hold("an order cancelled in the turn")
+    v, w = 1.0, -0.5                                # driving a right-hand bend
+    dwa = ctl.fusion.dwa
+    cmd = ctl.step(0.2, Observation(START, (v, w)))
+    assert cmd[0] == pytest.approx(v - dwa.max_accel * dwa.control_period)
+    assert cmd[1] / cmd[0] == pytest.approx(w / v)  # the same curvature, slower
+    # turning on the spot has no arc: the turn is stopped
+    assert ctl.step(0.3, Observation(START, (0.0, 0.4)))[1] < 0.4
