@@ -150,7 +150,8 @@ class FusionConfig:
     separation monitoring), given that a person stops by themselves ``agile_yield_m``
     from an AGV ahead of them (people give way; 0 assumes nobody does, and the AGV then
     creeps past anyone standing near its way; a person the AGV is not ahead of walks
-    away from it): a contact is then a person walking into a standing AGV (see
+    away from it; a person behind the AGV sets no cap, driving on takes it away): a
+    contact is then a person walking into a standing AGV (see
     :func:`planner.fusion_kernel.agile_speed`). ``walker_radius_m``: the size (m, margin
     included) of a person who may step out from a walkway a wall hides (see the
     planner's ``walkways``).
@@ -435,7 +436,7 @@ class FusionPlanner:
             # no reverse speeds; come to rest first
             return self._brake(here, vel, "tracking", "stopping the back-off before driving",
                                events)
-        cap = self._people_cap(x, y, obs, rows, self._speed_cap(here, remaining))
+        cap = self._people_cap(x, y, th, obs, rows, self._speed_cap(here, remaining))
         if final and d_goal <= cfg.approach_radius_m and self._clear_around(x, y, rows):
             return self._approach(here, vel, cap, remaining, events)
         bearing = _wrap(math.atan2(ty - y, tx - x) - th)
@@ -473,15 +474,16 @@ class FusionPlanner:
         dx, dy = pts[:, 0] - ox, pts[:, 1] - oy
         return np.ascontiguousarray(np.column_stack([c * dx + s * dy, -s * dx + c * dy]))
 
-    def _people_cap(self, x: float, y: float, obs: Obstacles, rows: npt.NDArray[np.float64],
-                    cap: float) -> float:
+    def _people_cap(self, x: float, y: float, th: float, obs: Obstacles,
+                    rows: npt.NDArray[np.float64], cap: float) -> float:
         """The speed cap from the people seen (agile obstacles) and from the walkways a wall
         hides (see the config's ``agile_*`` and the ``walkways`` argument)."""
         cfg = self.config
         dwa = cfg.dwa
         if obs.agility is not None:
-            cap = agile_speed(x, y, rows, obs.agility, dwa.robot_radius, cfg.agile_margin_m,
-                              cfg.agile_yield_m, dwa.max_accel, dwa.control_period, cap)
+            cap = agile_speed(x, y, th, rows, obs.agility, dwa.robot_radius,
+                              cfg.agile_margin_m, cfg.agile_yield_m, dwa.max_accel,
+                              dwa.control_period, cap)
         walk = self._walkways
         if walk is not None and cfg.sight_range_m is not None:
             ox, oy, yaw = self.grid.origin

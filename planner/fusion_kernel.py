@@ -260,19 +260,29 @@ def yielding_stand_speed(gap_m: float, oncoming_mps: float, yield_m: float, marg
 
 
 @numba.njit(cache=True, error_model="numpy")
-def agile_speed(x: float, y: float, obstacles: FloatArray, agility: FloatArray,
+def agile_speed(x: float, y: float, th: float, obstacles: FloatArray, agility: FloatArray,
                 own_radius: float, margin_m: float, yield_m: float, brake_mps2: float,
                 reaction_s: float, top: float) -> float:
-    """The top speed (m/s, at most ``top``) from which the AGV at (x, y) stands at least
-    ``margin_m`` from every agile obstacle setting off straight at it at its agility and
-    stopping by itself ``yield_m`` from it (:func:`yielding_stand_speed` over the gap
-    between the footprints)."""
+    """The top speed (m/s, at most ``top``) from which the AGV at (x, y) heading ``th``
+    (rad) stands at least ``margin_m`` from every agile obstacle ahead of it setting off
+    straight at it at its agility and stopping by itself ``yield_m`` from it
+    (:func:`yielding_stand_speed` over the gap between the footprints).
+
+    An agile obstacle whose centre lies behind the AGV's centre line across its heading
+    sets no cap: driving forward only takes the AGV away from it (the distance between
+    the centres grows), and a person standing close behind an AGV that the cap held still
+    waited for it to go (two of them stood face to face for hours in a dead-end bay)."""
+    c = math.cos(th)
+    s = math.sin(th)
     cap = top
     for o in range(obstacles.shape[0]):
         if agility[o] <= 0.0:
             continue
-        gap = math.hypot(obstacles[o, 0] - x, obstacles[o, 1] - y) - obstacles[o, 4] \
-            - own_radius
+        dx = obstacles[o, 0] - x
+        dy = obstacles[o, 1] - y
+        if dx * c + dy * s <= 0.0:
+            continue
+        gap = math.hypot(dx, dy) - obstacles[o, 4] - own_radius
         cap = min(cap, yielding_stand_speed(gap, agility[o], yield_m, margin_m, brake_mps2,
                                             reaction_s, cap))
     return cap

@@ -296,3 +296,20 @@ def test_lines_of_sight_stop_at_walls() -> None:
     points = np.array([[6.5, 3.5], [3.5, 3.5], [6.5, 7.5]])
     assert nearest_hidden(1.5, 3.5, points, blocked, 0.0, 0.0, 1.0, 10.0) == pytest.approx(5.0)
     assert nearest_hidden(1.5, 3.5, points, blocked, 0.0, 0.0, 1.0, 4.0) == math.inf
+
+
+def test_a_person_close_behind_the_agv_does_not_hold_it_still() -> None:
+    # a person standing 0.25 m behind an AGV in a dead-end bay waits for it to go; were
+    # the AGV held still for them too, neither would ever move
+    grid = _open_room()
+    close = 0.25 + 0.3 + RADIUS            # centres apart: a 0.25 m gap between them
+    behind = Obstacles.from_points([[5.0 - close, 6.0]], radii=0.3, agility=1.2)
+    ahead = Obstacles.from_points([[5.0 + close, 6.0]], radii=0.3, agility=1.2)
+    caps = []
+    for k, person in enumerate((None, behind, ahead)):
+        fp = FusionPlanner(grid, (17.5, 6.0, None))
+        caps.append(fp.step((5.0, 6.0, 0.0), (0.2, 0.0), person, t=0.1 * k).decision.speed_cap)
+    alone, with_behind, with_ahead = caps
+    assert alone is not None and alone > 0.5
+    assert with_behind == alone                    # behind: the path's own cap
+    assert with_ahead is not None and with_ahead <= 0.1   # ahead, that close: a creep
