@@ -47,7 +47,7 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Collection, Iterable, Sequence
 from dataclasses import dataclass, field, replace
 from datetime import datetime
 
@@ -122,6 +122,9 @@ class DispatcherConfig:
         closer than this is taken, whether or not an order holds it (an AGV that has
         parked keeps its spot after its order ends; sending a second one there leaves it
         backing off in front of the first for ever).
+    spot_retry_s: a parking spot whose way an AGV gave up (``parking_abandoned``) is
+        not chosen for that AGV again for this long (one AGV walled off from its spot
+        behind a held crossing was sent back to the same spot nine times in 20 minutes).
     """
 
     policy: Policy = Policy.HUNGARIAN
@@ -138,6 +141,7 @@ class DispatcherConfig:
     one_per_station: bool = True
     dropoff_queue: int = 2
     occupied_m: float = 0.75
+    spot_retry_s: float = 600.0
     weights: CostWeights = field(default_factory=CostWeights)
 
     def __post_init__(self) -> None:
@@ -146,6 +150,8 @@ class DispatcherConfig:
                              f"{self.dropoff_queue}")
         if not self.occupied_m >= 0:
             raise ValueError(f"occupied_m must be >= 0 m, got {self.occupied_m}")
+        if not self.spot_retry_s >= 0:
+            raise ValueError(f"spot_retry_s must be >= 0 s, got {self.spot_retry_s}")
 
 
 @dataclass(frozen=True)
@@ -461,7 +467,10 @@ class Dispatcher:
             return
         if now - record.idle_since < self.config.park_after_s or self._at_parking(record):
             return
-        spot = self._free_station(self._parking, record)
+        if record.given_up:
+            retry = self.config.spot_retry_s
+            record.given_up = {n: t for n, t in record.given_up.items() if now - t < retry}
+        spot = self._free_station(self._parking, record, avoid=record.given_up)
         if spot is not None:
             self._send_order(record, OrderKind.PARK, now, station=spot)
 
@@ -482,9 +491,10 @@ class Dispatcher:
         return bool((np.hypot(self._parking_xy[:, 0] - x, self._parking_xy[:, 1] - y)
                      < 0.5).any())
 
-    def _free_station(self, stations: Iterable[Station], record: AgvRecord) -> Station | None:
+    def _free_station(self, stations: Iterable[Station], record: AgvRecord, *,
+                      avoid: Collection[str] = ()) -> Station | None:
         """The nearest station of a kind that no other AGV holds or stands on, by grid
-        travel."""
+        travel, other than those named in ``avoid``."""
         others = [r for r in self._agvs.values() if r.id != record.id]
         held = {r.reserved for r in others}
         taken = [r.pose[:2] for r in others if r.pose is not None]
@@ -494,8 +504,8 @@ class Dispatcher:
         near = self.config.occupied_m
         for station in stations:
             sx, sy = station.pose.x, station.pose.y
-            if station.name in held or any(math.hypot(x - sx, y - sy) < near
-                                           for x, y in taken):
+            if station.name in held or station.name in avoid or any(
+                    math.hypot(x - sx, y - sy) < near for x, y in taken):
                 continue
             dist = self.travel.distance_m(here, self._cells[station.name])
             if math.isfinite(dist) and (best is None or (dist, station.name) < best[:2]):
@@ -753,6 +763,7 @@ class Dispatcher:
             self._event(now, "parking_abandoned", f"{record.id} made no progress to "
                         f"{record.reserved} for {now - record.progress_at:.0f} s: order "
                         "cancelled", level="warn", agv_id=record.id)
+            record.given_up[record.reserved] = now
             self._send_cancel(record, now)
             record.progress_at = now
 

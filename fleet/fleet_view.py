@@ -79,6 +79,7 @@ class AgvRecord:
     progress_pose: Pose | None = None
     best_left_m: float = math.inf          # on the way to a spot: the least way left yet
     stuck_flagged: bool = False
+    given_up: dict[str, float] = field(default_factory=dict)  # parking spot -> when
     errors: tuple[str, ...] = field(default_factory=tuple)
 
     @property

@@ -279,6 +279,11 @@ def test_a_way_to_a_spot_that_stays_blocked_is_given_up(tmp_path: Path) -> None:
         _run_until(runner, lambda: runner.controllers["v1"].status() == "idle", 170.0)
         assert runner.controllers["v1"].status() == "idle"
         assert math.hypot(*(np.subtract(runner.controllers["v1"].pose[:2], (3.5, 9.0)))) > 2.0
+        # the spot it gave up is not chosen for it again (spot_retry_s): it stays idle,
+        # P2 being taken, and is not sent back to P1 to give it up once more
+        _run_until(runner, lambda: counters["parking_abandoned"] >= 2, 300.0)
+        assert counters["parking_abandoned"] == 1
+        assert runner.dispatcher.agv("v1").reserved is None
         assert runner.world.collisions == []
     finally:
         runner.close()
@@ -314,3 +319,5 @@ def test_a_bad_dispatcher_config_is_refused_with_the_field_named() -> None:
         DispatcherConfig(dropoff_queue=-1)
     with pytest.raises(ValueError, match="occupied_m"):
         DispatcherConfig(occupied_m=float("nan"))
+    with pytest.raises(ValueError, match="spot_retry_s"):
+        DispatcherConfig(spot_retry_s=-1.0)
