@@ -637,6 +637,13 @@ class AgentController:
                       others: Peers | Sequence[PeerLike]) -> tuple[float, float]:
         d = self._detour
         assert d is not None
+        off = abs(math.remainder(math.atan2(d.y - self._y, d.x - self._x) - self._th, math.tau))
+        if off > self.fusion.turn_in_place_rad and abs(self._v) > self.fusion.creep_speed_mps:
+            # a refuge far off the heading (often behind: the AGV drove on until it had to
+            # yield) is not reached by arcing at speed; in a 1 m aisle of the warehouse site
+            # that arc ran an AGV into a shelf. Stop first, along the arc it drives; the
+            # planner then turns on the spot towards the refuge
+            return self._brake()
         if d.planner is None:
             d.planner = FusionPlanner(self.grid, (d.x, d.y, None), config=self.fusion,
                                       plan_grid=self.known.plan_grid, local_map=self.known.local,

@@ -232,3 +232,19 @@ def test_a_hold_in_a_bend_brakes_along_the_arc_the_agv_drives() -> None:
     assert cmd[1] / cmd[0] == pytest.approx(w / v)  # the same curvature, slower
     # turning on the spot has no arc: the turn is stopped
     assert ctl.step(0.3, Observation(START, (0.0, 0.4)))[1] < 0.4
+
+
+def test_a_refuge_behind_a_fast_agv_is_driven_to_after_braking_not_by_arcing() -> None:
+    ctl = _controller()
+    _long_order(ctl)
+    ctl.step(0.1, Observation(START))
+    x, y, _ = START
+    ctl.detour(x + 0.2, y - 1.0, "yielding to agv02")    # behind on the right, 1 m away
+    dwa = ctl.fusion.dwa
+    v = 1.0
+    cmd = ctl.step(0.2, Observation(START, (v, 0.0)))
+    assert cmd == pytest.approx((v - dwa.max_accel * dwa.control_period, 0.0))  # brakes straight
+    # at a creep it turns towards the refuge (on the spot, the short way: to the right)
+    creep = ctl.fusion.creep_speed_mps
+    cmd = ctl.step(0.3, Observation(START, (0.5 * creep, 0.0)))
+    assert cmd[1] < 0.0 and ctl.status() == "yielding"
