@@ -264,8 +264,10 @@ class JsonQueryable(_JsonEntity, Generic[M]):
         except BadPayloadError as exc:
             reason = str(exc)  # a string: a log record must not keep the query alive
             log.warning("%s: refused a query on %s: %s", self._name, key, reason)
-            self._reply_error(query, reason)
+            # counted before the reply goes out: a querier that reads the stats on its
+            # reply sees the count (it read 0 failures once, before this thread counted)
             self._count("dropped")
+            self._reply_error(query, reason)
             return
         self._count("received")
         try:
@@ -277,8 +279,8 @@ class JsonQueryable(_JsonEntity, Generic[M]):
             return
         except Exception:
             log.exception("%s: the handler of %s failed", self._name, key)
-            self._reply_error(query, f"internal error in {self._name}; see its log")
             self._count("failed")
+            self._reply_error(query, f"internal error in {self._name}; see its log")
             return
         try:
             query.reply(self._reply_key(query), encode(answer), encoding=JSON)
