@@ -637,7 +637,7 @@ class AgentController:
                       others: Peers | Sequence[PeerLike]) -> tuple[float, float]:
         d = self._detour
         assert d is not None
-        off = abs(math.remainder(math.atan2(d.y - self._y, d.x - self._x) - self._th, math.tau))
+        off = abs(wrap_angle(math.atan2(d.y - self._y, d.x - self._x) - self._th))
         if off > self.fusion.turn_in_place_rad and abs(self._v) > self.fusion.creep_speed_mps:
             # a refuge far off the heading (often behind: the AGV drove on until it had to
             # yield) is not reached by arcing at speed; in a 1 m aisle of the warehouse site
