@@ -39,7 +39,7 @@ _PERIOD_SLACK_S = 1e-9
 
 def load_kg(controller: AgentController) -> float:
     """The mass on board (kg) as the battery integration sees it: the loads' weights."""
-    return float(sum((load.weight or 0.0) for load in controller.loads))
+    return controller.load_kg
 
 
 def is_busy(controller: AgentController) -> bool:

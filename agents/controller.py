@@ -90,6 +90,7 @@ from fleet.protocol import (
     build_visualization,
     cancel_order,
     decide_order,
+    restamp_state,
     set_action_status,
     settle_cancel,
     site_timestamp,
@@ -314,7 +315,12 @@ class AgentController:
         self._target: _Target | None = None
         self._decision: Decision | None = None
         self._mode = "idle"
-        self._loads: list[Load] = []
+        self._loads: tuple[Load, ...] = ()
+        self._load_kg = 0.0
+        # the last state built in full, with what it was built from (see state())
+        self._last_state: tuple[OrderContext, tuple[object, ...], State] | None = None
+        self._last_position: tuple[tuple[float, float, float], AgvPosition] | None = None
+        self._last_velocity: tuple[tuple[float, float], Velocity] | None = None
         self._errors: dict[str, Error] = {}
         self._charging = False
         self._paused = False
@@ -358,7 +364,12 @@ class AgentController:
     @property
     def loads(self) -> tuple[Load, ...]:
         """The loads on board."""
-        return tuple(self._loads)
+        return self._loads
+
+    @property
+    def load_kg(self) -> float:
+        """The mass on board, kg: the loads' weights (a load without one counts 0)."""
+        return self._load_kg
 
     @property
     def held(self) -> str | None:
@@ -918,18 +929,22 @@ class AgentController:
                 self._dwell[kind]
         return 0.0
 
+    def _set_loads(self, loads: tuple[Load, ...]) -> None:
+        self._loads = loads
+        self._load_kg = float(sum((load.weight or 0.0) for load in loads))
+
     def _finish_action(self, action: Action, t: float) -> None:
         kind = action.action_type
         if kind == "pick":
-            self._loads.append(Load(load_id=_parameter(action, "loadId"),
-                                    load_type=_parameter(action, "loadType"),
-                                    load_position=self.config.load_position))
+            self._set_loads((*self._loads, Load(load_id=_parameter(action, "loadId"),
+                                                load_type=_parameter(action, "loadType"),
+                                                load_position=self.config.load_position)))
         elif kind == "drop":
             wanted = _parameter(action, "loadId")
             at = next((k for k, ld in enumerate(self._loads) if ld.load_id == wanted),
                       len(self._loads) - 1)
             if at >= 0:
-                self._loads.pop(at)
+                self._set_loads(self._loads[:at] + self._loads[at + 1:])
         elif kind == "startCharging":
             self._charging = True
         elif kind == "stopCharging":
@@ -953,11 +968,21 @@ class AgentController:
 
     # -------------------------------------------------------------- messages
     def _position(self) -> AgvPosition:
-        return agv_position(self._x, self._y, self._th, self.map_id)
+        # a standing AGV reports one pose again and again: built once for it
+        pose = (self._x, self._y, self._th)
+        cached = self._last_position
+        if cached is None or cached[0] != pose:
+            cached = self._last_position = (pose, agv_position(*pose, self.map_id))
+        return cached[1]
 
     def _velocity(self) -> Velocity:
-        # VDA 5050 gives velocity in the vehicle's frame: a unicycle has no sideways speed
-        return Velocity(vx=self._v, vy=0.0, omega=self._w)
+        twist = (self._v, self._w)
+        cached = self._last_velocity
+        if cached is None or cached[0] != twist:
+            # VDA 5050 gives velocity in the vehicle's frame: a unicycle has no sideways speed
+            cached = self._last_velocity = (twist, Velocity(vx=twist[0], vy=0.0,
+                                                            omega=twist[1]))
+        return cached[1]
 
     def battery_percent(self) -> float:
         """The charge in percent of the capacity."""
@@ -972,11 +997,23 @@ class AgentController:
         if self._hold is not None:
             info = (Info(info_type="holding", info_description=self._hold,
                          info_level=InfoLevel.INFO),)
-        state = build_state(
-            header, order=self._ctx, position=self._position(), velocity=self._velocity(),
-            battery=battery_state(self.battery_percent(), charging=self._charging),
-            driving=self._driving, loads=tuple(self._loads), errors=tuple(self._errors.values()),
-            information=info, paused=self._paused, new_base_request=self._new_base_request())
+        position, velocity = self._position(), self._velocity()
+        battery = battery_state(self.battery_percent(), charging=self._charging)
+        new_base = self._new_base_request()
+        errors = tuple(self._errors.values())
+        # the order's part (the context is replaced, never changed, on every event), the
+        # loads, errors and flags: while they stay, the state is the last one restamped
+        rest = (errors, self._loads, info, self._paused, self._driving)
+        last = self._last_state
+        if last is not None and last[0] is self._ctx and last[1] == rest:
+            state = restamp_state(last[2], header, position=position, velocity=velocity,
+                                  battery=battery, new_base_request=new_base)
+        else:
+            state = build_state(
+                header, order=self._ctx, position=position, velocity=velocity,
+                battery=battery, driving=self._driving, loads=self._loads, errors=errors,
+                information=info, paused=self._paused, new_base_request=new_base)
+            self._last_state = (self._ctx, rest, state)
         self.state_event_pending = False
         return state
 

@@ -106,6 +106,12 @@ class TrafficConfig:
     ring_m: float = 1.5            # a pathless AGV is blocked by those this close (gap)
     evacuation_s: float = 20.0     # a deadlock's refuge is kept this long, whatever else
 
+    def __post_init__(self) -> None:
+        if not 0.0 < self.lookahead_m <= self.route_m:
+            raise ValueError(f"TrafficConfig: need 0 < lookahead_m <= route_m (the route "
+                             f"shared holds the path looked along), got lookahead_m "
+                             f"{self.lookahead_m}, route_m {self.route_m}")
+
 
 class LeaseClient(Protocol):
     """The zone manager as an agent reaches it (in process: the manager itself)."""
@@ -258,8 +264,10 @@ class TrafficAgent:
             ctl = self.controller
             x, y, _ = ctl.pose
             leg = ctl.planned_leg()
-            path = _prefix(leg, self.config.lookahead_m)
             route = _prefix(leg, self.config.route_m)
+            # the first metres of the route are the first metres of the leg (the cut at
+            # route_m lies at or beyond lookahead_m: TrafficConfig checks it)
+            path = _prefix(route, self.config.lookahead_m)
             active = bool(ctl.order_context.nodes)
             yielding = next((p for p, e in self._episodes.items() if e.winner != self.id), None)
             self._intent = Intent(self.id, x, y, ctl.radius_m, path, route, self.rank(), active,
@@ -312,7 +320,8 @@ class TrafficAgent:
             self._episodes.clear()
         me = self.intent(t)
         ops = lease[0] if lease is not None else self.lease_ops(t)
-        others = [p for k, p in peers.items() if k != self.id]
+        mine = me.id
+        others = [p for k, p in peers.items() if k != mine]
         waits: set[str] = set()
         decision: Decision = "go"
         reason = ""

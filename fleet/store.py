@@ -113,6 +113,8 @@ CREATE TABLE events (
 CREATE INDEX events_by_job ON events(job_id, seq);
 """
 _TABLES: Final = frozenset({"jobs", "events"})
+# how many parsed jobs a store keeps by their JSON (JobStore._parse)
+_PARSED_JOBS: Final = 512
 _OPEN_SQL: Final = "(" + ",".join(f"'{s.value}'" for s in sorted(OPEN_STATES)) + ")"
 
 
@@ -158,6 +160,11 @@ class JobStore:
         self._durability = Durability(durability)
         self._prefix = id_prefix
         self._lock = threading.RLock()
+        # the jobs last parsed, by their stored JSON: a dispatcher reads an open job on
+        # every state of its AGV, and the body changes only with a transition. A Job is
+        # frozen and changed only by copy (fleet.jobs), so one object may be handed out
+        # again; cleared when full
+        self._parsed: dict[str, Job] = {}
         if not self._memory:
             where = Path(self._path)
             if where.exists() and not where.is_file():
@@ -268,10 +275,17 @@ class JobStore:
                 raise StoreError(self._path, f"commit failed, nothing written: {exc}") from exc
 
     def _parse(self, body: str, where: str) -> Job:
+        job = self._parsed.get(body)
+        if job is not None:
+            return job
         try:
-            return Job.model_validate_json(body)
+            job = Job.model_validate_json(body)
         except ValidationError as exc:
             raise StoreError(self._path, f"{where} is unreadable: {exc}") from exc
+        if len(self._parsed) >= _PARSED_JOBS:
+            self._parsed.clear()
+        self._parsed[body] = job
+        return job
 
     def _load(self, db: sqlite3.Connection, job_id: str) -> Job:
         row = db.execute("SELECT body FROM jobs WHERE id = ?", (job_id,)).fetchone()

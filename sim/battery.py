@@ -35,6 +35,7 @@ class BatteryBank:
         self.charged_wh = np.zeros_like(self.energy_wh)   # total taken from chargers
         self._last_odometer: npt.NDArray[np.float64] | None = None
         self._wh_per_m_empty = model.wh_per_m(0.0)
+        self._wh_per_m_per_kg = model.wh_per_m(1.0) - self._wh_per_m_empty
 
     def step(self, odometer_m: npt.NDArray[np.float64], load_kg: npt.NDArray[np.float64],
              charging: npt.NDArray[np.bool_], dt: float) -> None:
@@ -44,11 +45,13 @@ class BatteryBank:
             self._last_odometer = odometer_m.copy()
         driven = odometer_m - self._last_odometer
         self._last_odometer = odometer_m.copy()
-        per_m = self._wh_per_m_empty + (self.model.wh_per_m(1.0) - self._wh_per_m_empty) * load_kg
-        used = np.where(charging, 0.0, driven * per_m + self.model.base_power_w * dt / 3600.0)
+        used = driven * (self._wh_per_m_empty + self._wh_per_m_per_kg * load_kg)
+        used += self.model.base_power_w * dt / 3600.0
+        docked = np.flatnonzero(charging)
+        used[docked] = 0.0
         self.used_wh += used
         self.energy_wh = np.maximum(self.energy_wh - used, 0.0)
-        for i in np.flatnonzero(charging):
+        for i in docked:
             before = self.energy_wh[i]
             self.energy_wh[i] = self.model.charge(before, dt)
             self.charged_wh[i] += self.energy_wh[i] - before

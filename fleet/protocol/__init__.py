@@ -27,6 +27,7 @@ from fleet.protocol.builders import (
     drop_action,
     instant_action,
     pick_action,
+    restamp_state,
     transport_order,
     wrap_angle,
 )
@@ -337,6 +338,7 @@ __all__ = [
     "parse_timestamp",
     "pick_action",
     "printing_factory_factsheet",
+    "restamp_state",
     "set_action_status",
     "settle_cancel",
     "sim_key",

@@ -68,6 +68,7 @@ __all__ = [
     "drop_action",
     "instant_action",
     "pick_action",
+    "restamp_state",
     "transport_order",
     "wrap_angle",
 ]
@@ -167,6 +168,29 @@ def build_state(
         information=None if information is None else tuple(information),
         safety_state=safety,
     )
+
+
+def restamp_state(
+    template: State,
+    header: HeaderFields,
+    *,
+    position: AgvPosition | None,
+    velocity: Velocity | None,
+    battery: BatteryState,
+    new_base_request: bool | None,
+) -> State:
+    """``template`` (a state from :func:`build_state`) with a new header, pose, velocity,
+    battery and newBaseRequest, the rest kept: the next state of an AGV whose order,
+    loads, errors and flags have not changed since ``template``.
+
+    Copied, not validated again (a tenth of the cost of :func:`build_state`, which an
+    agent pays once a second): ``template`` was validated, and so was every part given
+    here, each a model of its own, but for ``header``, which comes from a
+    :class:`fleet.protocol.header.HeaderCounter`.
+    """
+    return template.model_copy(update={
+        **header, "agv_position": position, "velocity": velocity, "battery_state": battery,
+        "new_base_request": new_base_request})
 
 
 def build_visualization(

@@ -42,6 +42,8 @@ class HeaderCounter:
     def __init__(self) -> None:
         self._next: dict[str, int] = {}
         self._lock = threading.Lock()
+        # topics already built and checked, by their parts: an agent asks once a second
+        self._topics: dict[tuple[str, str, Subtopic | str], str] = {}
 
     def next_id(self, topic: str) -> int:
         """The headerId for the next message on ``topic`` (a full key expression)."""
@@ -66,7 +68,10 @@ class HeaderCounter:
 
         Raises KeyExprError if the manufacturer or serial number cannot be a topic level.
         """
-        topic = agv_topic(manufacturer, serial_number, subtopic)
+        parts = (manufacturer, serial_number, subtopic)
+        topic = self._topics.get(parts)
+        if topic is None:
+            topic = self._topics[parts] = agv_topic(manufacturer, serial_number, subtopic)
         return HeaderFields(
             header_id=self.next_id(topic),
             timestamp=timestamp,

@@ -295,3 +295,33 @@ def test_dwell_times_come_from_the_station_where_known() -> None:
     start = tr.now
     drive(ctl, tr, seconds=20.0, until=lambda c: c.status() != "picking")
     assert tr.now - start == pytest.approx(3.0, abs=DT + 1e-6)
+
+
+def test_every_state_reported_is_the_state_built_afresh() -> None:
+    """A state is the last one restamped while the order, loads, errors and flags stay
+    (AgentController.state): through a whole job, with a hold and a pause on the way,
+    each state reported equals one built in full from the controller at that moment."""
+    ctl = _controller(pick_time_s=2.0, drop_time_s=2.0)
+    ctl.on_order(_job(), 0.0)  # type: ignore[arg-type]
+    tr = Trace(pose=START)
+    compared = restamped = 0
+    for second in range(200):
+        drive(ctl, tr, seconds=1.0)
+        if second == 5:
+            ctl.hold("yield to agv07")
+        elif second == 9:
+            ctl.release()
+        state = ctl.state(tr.now)
+        reused = ctl._last_state is not None and ctl._last_state[2] is not state
+        ctl._last_state = None                # the next one is built in full
+        fresh = ctl.state(tr.now)
+        assert state.header_id + 1 == fresh.header_id
+        assert state.model_copy(update={"header_id": fresh.header_id}) == fresh
+        assert json.loads(state.to_json()) | {"headerId": fresh.header_id} == json.loads(
+            fresh.to_json())
+        compared += 1
+        restamped += reused
+        if not ctl.order_context.executing:
+            break
+    assert ctl.order_context.last_node_id == "D" and compared > 20
+    assert 0 < restamped < compared           # both paths were taken

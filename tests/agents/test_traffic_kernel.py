@@ -5,7 +5,9 @@ from __future__ import annotations
 import itertools
 
 import numpy as np
+import pytest
 
+from agents.traffic import TrafficConfig
 from agents.traffic_kernel import closest_approach, far_from_polyline
 
 
@@ -52,3 +54,11 @@ def test_closest_approach_of_crossing_segments_is_zero_at_the_crossing() -> None
     assert dist == 0.0 and along_a == 1.0 and along_b == 1.0
     np.testing.assert_allclose(point, [1.0, 0.0])
     assert closest_approach(np.empty((0, 2)), np.array([[0.0, 0.0]])) is None
+
+
+def test_a_traffic_config_whose_lookahead_outruns_its_shared_route_is_refused() -> None:
+    assert TrafficConfig().lookahead_m <= TrafficConfig().route_m
+    with pytest.raises(ValueError, match="lookahead_m <= route_m"):
+        TrafficConfig(lookahead_m=30.0, route_m=25.0)
+    with pytest.raises(ValueError, match="lookahead_m"):
+        TrafficConfig(lookahead_m=0.0)

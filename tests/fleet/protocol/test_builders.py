@@ -32,6 +32,7 @@ from fleet.protocol import (
     decide_order,
     order_structure_problems,
     printing_factory_factsheet,
+    restamp_state,
     set_action_status,
     site_timestamp,
     transport_order,
@@ -113,6 +114,24 @@ def test_a_state_of_an_order_in_progress_and_of_a_rejection_validates() -> None:
     assert data["batteryState"] == {"batteryCharge": 55.5, "charging": False, "reach": 1234}
     assert data["loads"] == []
     assert State.from_json(state.to_json()) == state
+
+
+def test_a_restamped_state_is_the_state_built_with_its_new_parts() -> None:
+    ctx = decide_order(IDLE, _job_order(), position=agv_position(1.0, 2.0, 0.0, "plant")).context
+    parts = {"order": traverse_node(ctx), "loads": [], "driving": True, "paused": False}
+    first = build_state(COUNTER.header("acme", "agv-1", Subtopic.STATE, site_timestamp(1.0)),
+                        position=agv_position(1.0, 2.0, 0.0, "plant"),
+                        velocity=v.Velocity(vx=0.0, vy=0.0, omega=0.0),
+                        battery=battery_state(80.0), new_base_request=False, **parts)
+    header = COUNTER.header("acme", "agv-1", Subtopic.STATE, site_timestamp(2.0))
+    moved = {"position": agv_position(2.5, 2.0, 0.1, "plant"),
+             "velocity": v.Velocity(vx=1.0, vy=0.0, omega=0.1),
+             "battery": battery_state(79.5, charging=False), "new_base_request": True}
+    again = restamp_state(first, header, **moved)
+    assert again == build_state(header, **parts, **moved)
+    assert again.to_json() == build_state(header, **parts, **moved).to_json()
+    assert _valid("state", again)["headerId"] == header["header_id"] == first.header_id + 1
+    assert first.agv_position is not None and first.agv_position.x == 1.0  # left as it was
 
 
 @given(st.floats(min_value=-1e6, max_value=1e6, allow_nan=False))
