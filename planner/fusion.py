@@ -636,18 +636,24 @@ class FusionPlanner:
         """Pass every intermediate target within tolerance whose successor is in sight.
 
         In sight: the straight way there leaves the guarded footprint room. Passing a
-        corner target 1 m early in a 1 m aisle would aim the AGV at the wall.
+        corner target 1 m early in a 1 m aisle would aim the AGV at the wall. A target
+        within 0.3 m is passed unless the successor is in sight from it and not from
+        the AGV: an AGV pushed aside into a bay (by people, by another AGV) stands off
+        the free cells, its plan's first target is the free cell beside it, and the
+        straight way on from where it stands grazes the bay's corner. Aimed past that
+        target, the DWA found every forward arc closing in on the corner and the AGV
+        stood for the rest of the shift.
         """
         path = self._path
         need = self.config.dwa.guard_radius
         tol = self.config.waypoint_tolerance_m
         while self._index < len(path) - 1:
-            px, py = path[self._index]
-            d = math.hypot(px - x, py - y)
+            target, successor = path[self._index], path[self._index + 1]
+            d = math.hypot(target[0] - x, target[1] - y)
             if d >= tol:
                 return
-            if d > _PASS_ANYWAY_M and not self._segment_clear(
-                    np.array((x, y)), path[self._index + 1], need):
+            if not self._segment_clear(np.array((x, y)), successor, need) and (
+                    d > _PASS_ANYWAY_M or self._segment_clear(target, successor, need)):
                 return
             self._index += 1
 

@@ -313,3 +313,28 @@ def test_a_person_close_behind_the_agv_does_not_hold_it_still() -> None:
     assert alone is not None and alone > 0.5
     assert with_behind == alone                    # behind: the path's own cap
     assert with_ahead is not None and with_ahead <= 0.1   # ahead, that close: a creep
+
+
+@pytest.mark.parametrize("start", [(4.65, 8.08), (4.61, 8.12), (4.65, 8.15), (4.61, 8.2)])
+def test_an_agv_pushed_into_a_bay_beside_a_one_lane_aisle_drives_out_of_it(
+        start: tuple[float, float]) -> None:
+    # The printing factory's lane between presses 1 and 2 (1.75 m, 0.25 m cells) with the
+    # bay where a walkway ends; an AGV of 0.5 m radius stands in the bay's mouth, pushed
+    # there by people, facing up the aisle. Its plan's first target is the free cell beside
+    # it, within 0.3 m; the straight way on up the aisle grazes the bay's corner. Aimed past
+    # that target, every forward arc of the DWA closed in on the corner, and the AGV stood
+    # still for the rest of an 8-hour shift (seed 1, 20 AGVs).
+    res = 0.25
+    free = np.zeros((64, 40), bool)
+    free[round(0.5 / res):round(15.5 / res), round(4.25 / res):round(6.0 / res)] = True
+    free[round(7.0 / res):round(8.5 / res), round(3.0 / res):round(6.0 / res)] = True
+    grid = GridMap.from_blocked(~free, resolution=res)
+    base = FusionConfig()
+    config = replace(base, dwa=replace(base.dwa, robot_radius=0.5))
+    probe = FusionPlanner(grid, (5.125, 14.5, None), config=config)
+    probe.step((*start, 1.54), (0.0, 0.0), None, t=0.0)
+    assert math.dist(probe.path[0], probe.path[1]) < 0.3  # the first target: beside it
+    fp = FusionPlanner(grid, (5.125, 14.5, None), config=config)
+    pose, _ = _drive(fp, (*start, 1.54), 60.0)
+    assert fp.mode == "arrived"
+    assert math.hypot(pose[0] - 5.125, pose[1] - 14.5) <= config.goal_tolerance_m
