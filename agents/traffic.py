@@ -59,7 +59,7 @@ import numpy.typing as npt
 from scipy import ndimage
 
 from agents.controller import AgentController
-from agents.traffic_kernel import closest_approach, far_from_polyline
+from agents.traffic_kernel import closest_approach, far_from_polyline, polyline_prefix
 from fleet.polygon_kernel import points_in_polygon
 from fleet.protocol.vda5050 import Action, ActionStatus
 from fleet.site import Site
@@ -264,10 +264,10 @@ class TrafficAgent:
             ctl = self.controller
             x, y, _ = ctl.pose
             leg = ctl.planned_leg()
-            route = _prefix(leg, self.config.route_m)
+            route = polyline_prefix(leg, self.config.route_m)
             # the first metres of the route are the first metres of the leg (the cut at
             # route_m lies at or beyond lookahead_m: TrafficConfig checks it)
-            path = _prefix(route, self.config.lookahead_m)
+            path = polyline_prefix(route, self.config.lookahead_m)
             active = bool(ctl.order_context.nodes)
             yielding = next((p for p, e in self._episodes.items() if e.winner != self.id), None)
             self._intent = Intent(self.id, x, y, ctl.radius_m, path, route, self.rank(), active,
@@ -713,20 +713,6 @@ def refuge_handler(agent: TrafficAgent, intents: Callable[[], Mapping[str, Inten
 
 
 # ------------------------------------------------------------------ geometry
-def _prefix(path: FloatArray, length: float) -> FloatArray:
-    """The first ``length`` metres of a polyline (cut exactly)."""
-    if len(path) < 2:
-        return path
-    seg = np.hypot(*np.diff(path, axis=0).T)
-    cum = np.concatenate(([0.0], np.cumsum(seg)))
-    if cum[-1] <= length:
-        return path
-    k = int(np.searchsorted(cum, length))
-    frac = (length - cum[k - 1]) / max(seg[k - 1], 1e-12)
-    end = path[k - 1] + frac * (path[k] - path[k - 1])
-    return np.vstack((path[:k], end))
-
-
 def _sample(path: FloatArray, step: float) -> tuple[FloatArray, FloatArray]:
     """Points every ``step`` m along a polyline, with their arc lengths."""
     seg = np.hypot(*np.diff(path, axis=0).T)

@@ -1,5 +1,5 @@
-"""Compiled geometry of the traffic layer: the closest approach of two polylines, and
-which points keep clear of a polyline.
+"""Compiled geometry of the traffic layer: the closest approach of two polylines, which
+points keep clear of a polyline, and the first metres of a polyline.
 
 Exact segment-to-segment distances (Ericson, *Real-Time Collision Detection*,
 5.1.9), so a conflict check costs a few microseconds however long the paths; the
@@ -14,7 +14,7 @@ import numba
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["closest_approach", "far_from_polyline"]
+__all__ = ["closest_approach", "far_from_polyline", "polyline_prefix"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -131,3 +131,36 @@ def far_from_polyline(px: FloatArray, py: FloatArray, pts: FloatArray,
                     np.ascontiguousarray(py, dtype=np.float64),
                     np.ascontiguousarray(pts, dtype=np.float64), float(room), out)
     return out
+
+
+@numba.njit(cache=True)
+def _prefix_kernel(path: FloatArray, length: float) -> FloatArray:
+    n = path.shape[0]
+    seg = np.empty(n - 1)
+    cum = np.empty(n)
+    cum[0] = 0.0
+    for k in range(1, n):
+        seg[k - 1] = np.hypot(path[k, 0] - path[k - 1, 0], path[k, 1] - path[k - 1, 1])
+        cum[k] = cum[k - 1] + seg[k - 1]
+    if cum[n - 1] <= length:
+        return path
+    k = 1
+    while cum[k] < length:      # the first point whose length along reaches the cut
+        k += 1
+    frac = (length - cum[k - 1]) / max(seg[k - 1], 1e-12)
+    out = np.empty((k + 1, 2))
+    out[:k] = path[:k]
+    out[k, 0] = path[k - 1, 0] + frac * (path[k, 0] - path[k - 1, 0])
+    out[k, 1] = path[k - 1, 1] + frac * (path[k, 1] - path[k - 1, 1])
+    return out
+
+
+def polyline_prefix(path: FloatArray, length: float) -> FloatArray:
+    """The first ``length`` metres of an (N, 2) polyline, cut exactly on the segment where
+    they end (the polyline itself if it is no longer; a path of fewer than two points as
+    it is). Its lengths are summed segment by segment, as ``np.cumsum`` sums them."""
+    if len(path) < 2:
+        return path
+    out: FloatArray = _prefix_kernel(np.ascontiguousarray(path, dtype=np.float64),
+                                     float(length))
+    return path if out is path else out

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+import numba
 import numpy as np
 import numpy.typing as npt
 
@@ -37,24 +38,39 @@ _Clear = Callable[[npt.NDArray[np.float64], npt.NDArray[np.float64]], bool]
 def drop_collinear(points: npt.ArrayLike) -> npt.NDArray[np.float64]:
     """The points without those that lie on the straight line through their neighbours
     (and without repeats); first and last kept. Returns (M, 2) float64."""
-    pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    pts = np.ascontiguousarray(np.asarray(points, dtype=np.float64).reshape(-1, 2))
     if len(pts) <= 2:
         return pts.copy()
-    keep = [pts[0]]
-    for k in range(1, len(pts) - 1):
-        prev, cur, nxt = keep[-1], pts[k], pts[k + 1]
-        d1, d2 = cur - prev, nxt - cur
-        if not d1.any():
+    kept: npt.NDArray[np.float64] = _drop_collinear(pts)
+    return kept
+
+
+@numba.njit(cache=True)
+def _drop_collinear(pts: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+    """:func:`drop_collinear` of three or more points (compiled: it runs over every cell
+    of every path an agent plans)."""
+    n = pts.shape[0]
+    keep = np.empty(n, dtype=np.int64)
+    keep[0] = 0
+    m = 1
+    for k in range(1, n - 1):
+        last = keep[m - 1]
+        d1x, d1y = pts[k, 0] - pts[last, 0], pts[k, 1] - pts[last, 1]
+        d2x, d2y = pts[k + 1, 0] - pts[k, 0], pts[k + 1, 1] - pts[k, 1]
+        if d1x == 0.0 and d1y == 0.0:
             continue                               # a repeat of the last kept point
-        cross = d1[0] * d2[1] - d1[1] * d2[0]
+        cross = d1x * d2y - d1y * d2x
         # collinear and onward (a reversal is a turn): scale-free test on the cross product
-        if abs(cross) <= 1e-12 * np.hypot(*d1) * max(np.hypot(*d2), 1e-300) and d1 @ d2 >= 0:
+        if (abs(cross) <= 1e-12 * np.hypot(d1x, d1y) * max(np.hypot(d2x, d2y), 1e-300)
+                and d1x * d2x + d1y * d2y >= 0.0):
             continue
-        keep.append(cur)
-    if len(keep) > 1 and not (pts[-1] - keep[-1]).any():
-        keep.pop()
-    keep.append(pts[-1])
-    return np.array(keep, dtype=np.float64)
+        keep[m] = k
+        m += 1
+    end = n - 1
+    if m > 1 and pts[end, 0] == pts[keep[m - 1], 0] and pts[end, 1] == pts[keep[m - 1], 1]:
+        m -= 1
+    keep[m] = end
+    return pts[keep[:m + 1]]
 
 
 def smooth_path(grid: GridMap, cells: npt.ArrayLike, *, shortcut: bool = True,

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from agents.traffic import TrafficConfig
-from agents.traffic_kernel import closest_approach, far_from_polyline
+from agents.traffic_kernel import closest_approach, far_from_polyline, polyline_prefix
 
 
 def _distance_to_polyline(px: np.ndarray, py: np.ndarray, pts: np.ndarray) -> np.ndarray:
@@ -62,3 +62,32 @@ def test_a_traffic_config_whose_lookahead_outruns_its_shared_route_is_refused() 
         TrafficConfig(lookahead_m=30.0, route_m=25.0)
     with pytest.raises(ValueError, match="lookahead_m"):
         TrafficConfig(lookahead_m=0.0)
+
+
+def _prefix_by_cumsum(path: np.ndarray, length: float) -> np.ndarray:
+    """The first ``length`` m of a polyline with numpy's cumsum and searchsorted."""
+    if len(path) < 2:
+        return path
+    seg = np.hypot(*np.diff(path, axis=0).T)
+    cum = np.concatenate(([0.0], np.cumsum(seg)))
+    if cum[-1] <= length:
+        return path
+    k = int(np.searchsorted(cum, length))
+    end = path[k - 1] + (length - cum[k - 1]) / max(seg[k - 1], 1e-12) * (path[k] - path[k - 1])
+    return np.vstack((path[:k], end))
+
+
+def test_polyline_prefix_cuts_where_cumsum_and_searchsorted_cut_bit_for_bit() -> None:
+    rng = np.random.default_rng(7)
+    for case in range(3000):
+        n = int(rng.integers(1, 25))
+        path = np.cumsum(rng.normal(size=(n, 2)), axis=0)
+        if case % 3 == 0:                       # grid paths, with repeated points
+            path = np.round(path * 4) / 4
+        total = float(np.cumsum(np.hypot(*np.diff(path, axis=0).T))[-1]) if n > 1 else 0.0
+        for length in (float(rng.uniform(0.01, 30.0)), total, 8.0):
+            got = polyline_prefix(path, length)
+            want = _prefix_by_cumsum(path, length)
+            assert got.shape == want.shape and np.array_equal(got, want), (path, length)
+            if len(got) > 1 and got is not path:
+                assert float(np.hypot(*np.diff(got, axis=0).T).sum()) == pytest.approx(length)

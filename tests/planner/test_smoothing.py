@@ -80,3 +80,24 @@ def test_smoothing_lowers_turning_on_a_staircase() -> None:
     after = path_metrics(grid, smooth_path(grid, cells))
     assert after.length_m <= before.length_m
     assert after.total_turn_rad <= before.total_turn_rad + 1e-12
+
+
+def test_drop_collinear_keeps_exactly_the_turning_points_of_random_grid_paths() -> None:
+    rng = np.random.default_rng(3)
+    for _ in range(300):
+        steps = rng.integers(-1, 2, size=(int(rng.integers(3, 60)), 2))
+        steps[rng.random(len(steps)) < 0.3] = 0          # repeats
+        pts = np.cumsum(steps, axis=0).astype(float)
+        kept = drop_collinear(pts)
+        # first and last kept, no two kept points equal in a row
+        assert kept[0].tolist() == pts[0].tolist() and kept[-1].tolist() == pts[-1].tolist()
+        assert (np.abs(np.diff(kept, axis=0)).sum(axis=1) > 0).all() or len(kept) == 2
+        # a point is kept where the path turns or reverses, and nowhere else
+        uniq = pts[np.r_[True, (np.abs(np.diff(pts, axis=0)).sum(axis=1) > 0)]]
+        turns = [uniq[0]]
+        for k in range(1, len(uniq) - 1):
+            d1, d2 = uniq[k] - turns[-1], uniq[k + 1] - uniq[k]
+            if d1[0] * d2[1] - d1[1] * d2[0] != 0 or d1 @ d2 < 0:
+                turns.append(uniq[k])
+        expected = np.array([*turns, uniq[-1]]) if len(uniq) > 1 else np.array([pts[0], pts[-1]])
+        assert kept.tolist() == expected.tolist()
