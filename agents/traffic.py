@@ -531,10 +531,16 @@ class TrafficAgent:
         if found is not None:
             episode.last_seen = t
         # rank decides once, but leases always: whoever holds a zone the other waits for
-        # goes first; an idle AGV always gives way
+        # goes first; then one standing on the other's goal leaves first, busy or idle (a
+        # drop has made it idle while it still dwells there: coming on meanwhile wedged
+        # both in the station's bay); an idle AGV otherwise always gives way
         if peer.zones_held & self._wanted:
             episode.winner = peer.id
-        elif self._held & peer.zones_wanted or not peer.active:
+        elif self._held & peer.zones_wanted:
+            episode.winner = self.id
+        elif (on_goal := self._goal_stander(me, peer)) is not None:
+            episode.winner = on_goal
+        elif not peer.active:
             episode.winner = self.id
         if episode.winner == self.id and peer.no_refuge and peer.yielding_to == self.id and \
                 peer.active:
@@ -550,17 +556,28 @@ class TrafficAgent:
                                            and self._near(me, peer)):
             # (it finds no way out while I stand close around it: make room)
             return "refuge", 0.0
+        if self._on_goal_of(peer, me):
+            # hold back far enough for it to come out past me: held 1 m short of it, the
+            # next AGV for a station's bay stood in the bay's mouth and walled it in
+            where_s -= 2.0 * (me.radius + peer.radius) + self.config.gap_m
         return "hold", where_s
 
     def _first(self, me: Intent, peer: Intent) -> str:
         """Who of the two goes first: the one that stands on the other's goal (it has to
         leave before the other can arrive: a docked AGV and the next one for its dock),
         otherwise the higher rank. Both sides decide alike from the same two intents."""
-        if self._on_goal_of(peer, me):
-            return peer.id
-        if self._on_goal_of(me, peer):
-            return me.id
+        on_goal = self._goal_stander(me, peer)
+        if on_goal is not None:
+            return on_goal
         return me.id if me.rank < peer.rank else peer.id
+
+    def _goal_stander(self, me: Intent, peer: Intent) -> str | None:
+        """The one of the two that stands on the other's goal, or None: neither, or each
+        on the other's (two AGVs swapping places; rank decides that)."""
+        peer_on_mine, me_on_peers = self._on_goal_of(peer, me), self._on_goal_of(me, peer)
+        if peer_on_mine == me_on_peers:
+            return None
+        return peer.id if peer_on_mine else me.id
 
     def _on_goal_of(self, stander: Intent, mover: Intent) -> bool:
         """Whether ``stander`` stands where ``mover``'s route ends, that route ending at its
@@ -586,6 +603,11 @@ class TrafficAgent:
         reach = self.config.lookahead_m * 2 + me.radius + peer.radius + 2.0
         if math.hypot(peer.x - me.x, peer.y - me.y) > reach:
             return None
+        if self._on_goal_of(peer, me):
+            # it stands where I am to stop: no room to pass there, however wide the floor
+            # (a station's bay takes two AGVs side by side, but not two on one spot)
+            at = closest_approach(me.path, np.array([[peer.x, peer.y]]))
+            return at[1] if at is not None else 0.0
         room = me.radius + peer.radius + self.config.gap_m
         a, b = me.box, peer.box
         if (a[0] - b[2] >= room or b[0] - a[2] >= room or a[1] - b[3] >= room
@@ -604,7 +626,8 @@ class TrafficAgent:
             me.radius + peer.radius + self.config.gap_m / 2)
 
     def _blocking_whom(self, me: Intent, others: list[Intent]) -> Intent | None:
-        """The active AGV whose route I (without an order) block where it cannot pass me."""
+        """The active AGV whose route I (without an order) block where it cannot pass me:
+        where the floor is too narrow, or at its end (I stand on its goal)."""
         here = np.array([[me.x, me.y]])
         for peer in others:
             if not peer.active or len(peer.route) < 2 or math.hypot(
@@ -612,7 +635,7 @@ class TrafficAgent:
                 continue
             close = closest_approach(here, peer.route)
             if (close is not None and close[0] < me.radius + peer.radius + self.config.gap_m
-                    and self._narrow(close[3], me, peer)):
+                    and (self._narrow(close[3], me, peer) or self._on_goal_of(me, peer))):
                 return peer
         return None
 

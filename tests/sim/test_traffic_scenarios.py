@@ -6,8 +6,18 @@ sites of tests/sim/traffic_sites.py. Each scenario is bounded in simulated time.
 
 from __future__ import annotations
 
+import math
+
 import pytest
 
+from fleet.protocol import (
+    HeaderCounter,
+    Subtopic,
+    build_instant_actions,
+    instant_action,
+    site_timestamp,
+)
+from sim.runner import FleetRunner, RunConfig
 from sim.scenario import ScenarioResult, run_scenario
 from tests.sim import traffic_sites as sites
 
@@ -60,3 +70,41 @@ def test_person_standing_in_a_one_lane_aisle(seed: int) -> None:
                           seed=seed)
     _assert_clean(result)
     assert result.min_person_separation_m > 0.0
+
+
+def test_an_agv_bound_for_a_station_bay_waits_outside_until_the_one_in_it_has_left() -> None:
+    """``a`` stands at the end of a station's bay, idle (its order ended there) but unable
+    to move for 30 s (paused: as an AGV dwelling for its drop is); ``b`` is sent to the very
+    spot. ``a`` is idle and must clear the way, and ``b`` must not come into the bay
+    meanwhile: coming on, it wedged both in the bay (seed 4, 8 AGVs, the waste baler)."""
+    site = sites.station_bay()
+    runner = FleetRunner(site, RunConfig(agvs=2, hours=240.0 / 3600.0, seed=0))
+    try:
+        runner.start()
+        result = runner.step()
+        headers = HeaderCounter()
+
+        def instant(kind: str, at: float) -> None:
+            header = headers.header("agvfleet", "a", Subtopic.INSTANT_ACTIONS, site_timestamp(at))
+            runner.dispatcher.send_instant(
+                "a", build_instant_actions(header, [instant_action(kind, f"{kind}-1")]))
+
+        instant("startPause", result.t)
+        runner.dispatcher.send_move("b", [("b-goal", 10.0, 1.75)], at=result.t)
+        b_in_bay_while_a_there = False
+        while result.t < 240.0:
+            result = runner.step()
+            if abs(result.t - 30.0) < 1e-6:
+                instant("stopPause", result.t)
+            (ax, ay, _), (bx, by, _) = runner.controllers["a"].pose, runner.controllers["b"].pose
+            b_in_bay_while_a_there |= ay < 3.0 and by < 3.5
+            b_ctl = runner.controllers["b"]
+            if (not b_ctl.order_context.nodes and b_ctl.status() == "idle"
+                    and math.hypot(bx - 10.0, by - 1.75) <= 0.5):
+                break
+        assert math.hypot(bx - 10.0, by - 1.75) <= 0.5, (result.t, (ax, ay), (bx, by))
+        assert not b_in_bay_while_a_there
+        assert runner.world.collisions == []
+        assert ay > 3.0                      # a made room, out of the bay
+    finally:
+        runner.close()

@@ -104,3 +104,14 @@ def person_in_aisle() -> Site:
                 "rect": [7.0, c - HALF, 17.0, c + HALF]}],
         walkways=[{"name": "through", "points": [[12.0, c], [20.0, c], [20.0, 7.0]]}],
         people={"count": 1, "pause_s": [20.0, 30.0], "speed_sd_mps": 0.0})
+
+
+def station_bay() -> Site:
+    """A 20 x 7 m aisle with a station's bay off its south side (2.5 m wide, 2 m deep, as
+    the printing factory's waste baler): ``a`` stands at the bay's end, where its last
+    order ended; ``b`` starts in the aisle's west end."""
+    return _site(
+        "station-bay", (20.0, 10.0),
+        [[0.0, 0.0, 8.75, 3.0], [11.25, 0.0, 20.0, 3.0], [8.75, 0.0, 11.25, 1.0]],
+        [{"id": "a", "start": [10.0, 1.75, -math.pi / 2]}, {"id": "b", "start": [3.0, 6.5, 0.0]}],
+        station=(10.0, 1.75))
