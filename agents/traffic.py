@@ -581,13 +581,15 @@ class TrafficAgent:
 
     def _on_goal_of(self, stander: Intent, mover: Intent) -> bool:
         """Whether ``stander`` stands where ``mover``'s route ends, that route ending at its
-        goal (shorter than ``route_m``)."""
+        goal (shorter than ``route_m``): so close that the two footprints would overlap
+        with the mover there. (With the traffic gap on top, a neighbour parked 0.2 m off
+        its own spot, 1.5 m along an overflow strip, stood on the next spot.)"""
         route = mover.route
         if len(route) < 2:
             return False
         end = route[-1]
         if math.hypot(stander.x - end[0], stander.y - end[1]) >= (
-                stander.radius + mover.radius + self.config.gap_m):
+                stander.radius + mover.radius):
             return False
         return float(np.hypot(*np.diff(route, axis=0).T).sum()) < self.config.route_m - 1e-6
 

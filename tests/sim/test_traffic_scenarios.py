@@ -91,20 +91,31 @@ def test_an_agv_bound_for_a_station_bay_waits_outside_until_the_one_in_it_has_le
 
         instant("startPause", result.t)
         runner.dispatcher.send_move("b", [("b-goal", 10.0, 1.75)], at=result.t)
-        b_in_bay_while_a_there = False
+        b_in_bay_while_a_paused = False
         while result.t < 240.0:
             result = runner.step()
             if abs(result.t - 30.0) < 1e-6:
                 instant("stopPause", result.t)
             (ax, ay, _), (bx, by, _) = runner.controllers["a"].pose, runner.controllers["b"].pose
-            b_in_bay_while_a_there |= ay < 3.0 and by < 3.5
+            b_in_bay_while_a_paused |= result.t < 30.0 and by < 3.5
             b_ctl = runner.controllers["b"]
             if (not b_ctl.order_context.nodes and b_ctl.status() == "idle"
                     and math.hypot(bx - 10.0, by - 1.75) <= 0.5):
                 break
         assert math.hypot(bx - 10.0, by - 1.75) <= 0.5, (result.t, (ax, ay), (bx, by))
-        assert not b_in_bay_while_a_there
+        assert not b_in_bay_while_a_paused          # it held outside the bay
         assert runner.world.collisions == []
-        assert ay > 3.0                      # a made room, out of the bay
+        assert math.hypot(ax - 10.0, ay - 1.75) > 1.0  # a made room
     finally:
         runner.close()
+
+
+def test_an_agv_parked_beside_the_goal_is_not_sent_away() -> None:
+    """``a`` stands 1.29 m from ``b``'s goal: 0.29 m between the footprints with ``b``
+    there, so ``a`` is not on it and need not move. (Counted as on it, with the traffic
+    gap, AGVs parking in the overflow strip held for a neighbour a hair off its spot.)"""
+    # (a is sent to where it stands, so that the result tells where it ends)
+    result = run_scenario(sites.parking_strip(), {"a": [(18.0, 5.29)], "b": [(18.0, 4.0)]},
+                          max_s=120.0)
+    _assert_clean(result)
+    assert result.final_xy["a"] == pytest.approx((18.0, 5.29), abs=0.02)

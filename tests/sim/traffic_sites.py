@@ -115,3 +115,13 @@ def station_bay() -> Site:
         [[0.0, 0.0, 8.75, 3.0], [11.25, 0.0, 20.0, 3.0], [8.75, 0.0, 11.25, 1.0]],
         [{"id": "a", "start": [10.0, 1.75, -math.pi / 2]}, {"id": "b", "start": [3.0, 6.5, 0.0]}],
         station=(10.0, 1.75))
+
+
+def parking_strip() -> Site:
+    """A 20 x 10 m room; ``a`` is parked 1.29 m from the spot ``b`` is sent to (the
+    printing factory's overflow strip has its spots 1.5 m apart, and an AGV parks up to
+    0.25 m off its spot)."""
+    return _site(
+        "parking-strip", (20.0, 10.0), [],
+        [{"id": "a", "start": [18.0, 5.29, math.pi]}, {"id": "b", "start": [3.0, 4.0, 0.0]}],
+        station=(1.0, 9.0))
