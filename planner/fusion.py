@@ -637,12 +637,12 @@ class FusionPlanner:
 
         In sight: the straight way there leaves the guarded footprint room. Passing a
         corner target 1 m early in a 1 m aisle would aim the AGV at the wall. A target
-        within 0.3 m is passed unless the successor is in sight from it and not from
-        the AGV: an AGV pushed aside into a bay (by people, by another AGV) stands off
-        the free cells, its plan's first target is the free cell beside it, and the
-        straight way on from where it stands grazes the bay's corner. Aimed past that
-        target, the DWA found every forward arc closing in on the corner and the AGV
-        stood for the rest of the shift.
+        within 0.3 m is passed unless it still leads on (:meth:`_leads_on`) and the
+        successor is not in sight from the AGV: an AGV pushed aside into a bay (by
+        people, by another AGV) stands off the free cells, its plan's first target is
+        the free cell beside it, and the straight way on from where it stands grazes
+        the bay's corner. Aimed past that target, the DWA found every forward arc
+        closing in on the corner and the AGV stood for the rest of the shift.
         """
         path = self._path
         need = self.config.dwa.guard_radius
@@ -653,9 +653,19 @@ class FusionPlanner:
             if d >= tol:
                 return
             if not self._segment_clear(np.array((x, y)), successor, need) and (
-                    d > _PASS_ANYWAY_M or self._segment_clear(target, successor, need)):
+                    d > _PASS_ANYWAY_M or self._leads_on(x, y, target, successor, need)):
                 return
             self._index += 1
+
+    def _leads_on(self, x: float, y: float, target: npt.NDArray[np.float64],
+                  successor: npt.NDArray[np.float64], need: float) -> bool:
+        """Whether a close target still helps: the successor is in sight from it, and it
+        lies ahead of the AGV on the way there (one the AGV has overshot lies behind:
+        kept, the AGV turned back to it, the DWA turned on to the successor, and the two
+        dithered at a lane's end)."""
+        ahead = ((target[0] - x) * (successor[0] - target[0])
+                 + (target[1] - y) * (successor[1] - target[1])) > 0.0
+        return ahead and self._segment_clear(target, successor, need)
 
     def _remaining(self, x: float, y: float) -> float:
         """Path length (m) from (x, y) via the current target to the goal."""

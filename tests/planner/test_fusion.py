@@ -338,3 +338,31 @@ def test_an_agv_pushed_into_a_bay_beside_a_one_lane_aisle_drives_out_of_it(
     pose, _ = _drive(fp, (*start, 1.54), 60.0)
     assert fp.mode == "arrived"
     assert math.hypot(pose[0] - 5.125, pose[1] - 14.5) <= config.goal_tolerance_m
+
+
+def test_a_close_target_is_kept_only_while_it_leads_on() -> None:
+    # the printing factory's lane between presses 1 and 2 where it opens north into the
+    # aisle: the target is the lane's end (35.375, 39.375), the next one up the aisle to
+    # the north-east, out of sight from the AGV round the lane's east corner
+    from fleet.site import load_site
+    from planner.fusion_kernel import suffix_lengths
+
+    grid = load_site("printing-factory").grid
+    base = FusionConfig()
+    fp = FusionPlanner(grid, (43.0, 40.5, None),
+                       config=replace(base, dwa=replace(base.dwa, robot_radius=0.5)))
+    here = np.array([35.2, 39.0])
+    path = np.array([here, [35.375, 39.375], [36.375, 40.25], [43.0, 40.5]])
+
+    def index_after(x: float, y: float) -> int:
+        fp._path, fp._suffix, fp._index = path, suffix_lengths(path), 1
+        fp._advance(x, y)
+        return fp._index
+
+    # short of it (0.24 m), the next out of sight: kept, it leads on round the corner
+    assert index_after(35.45, 39.15) == 1
+    # past it (0.18 m, by the corner; where the AGV dithered at 8 AGVs, seed 2): passed,
+    # it lies behind the AGV on the way to the next
+    assert index_after(35.53, 39.28) == 2
+    # the next in sight: passed, as always
+    assert index_after(35.25, 39.22) == 2
