@@ -217,6 +217,10 @@ class ZoneManager:
         if state is not None:
             state.holders.pop(agv_id, None)
 
+    def withdraw(self, agv_id: str) -> None:
+        """Drop the waiting request of ``agv_id`` (it wants no zone now); leases stay."""
+        self._waiting.pop(agv_id, None)
+
     def release_all(self, agv_id: str) -> None:
         """Drop every lease and request of ``agv_id`` (it is lost, or its order ended)."""
         for state in self._zones.values():
@@ -333,6 +337,11 @@ class FleetTraffic:
         if chain:
             granted = self.zones.request(agv_id, chain, rank=rank_key(priority, waiting_since,
                                                                       agv_id), at=at)
+        else:
+            # nothing ahead to ask for: a request left waiting from an earlier period (the
+            # AGV was sent elsewhere, or its order ended) would keep every lower-ranked
+            # AGV out of the zone for ever, free as it is
+            self.zones.withdraw(agv_id)
         self._blockers[agv_id] = self.zones.blockers(agv_id)
         return granted
 

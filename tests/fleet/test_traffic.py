@@ -105,3 +105,18 @@ def test_a_deadlock_that_forms_again_soon_is_the_same_and_the_next_agv_moves() -
     assert desk.deadlocks_resolved == 0              # not gone for recur_s yet
     desk.resolve(80.0)
     assert (desk.deadlocks_detected, desk.deadlocks_resolved) == (1, 1)
+
+
+def test_an_agv_that_no_longer_asks_for_a_zone_keeps_nobody_out_of_it() -> None:
+    # 20 AGVs x 8 h, seed 1 (e18b2db): crossing-east free, six AGVs waiting for it for
+    # ten minutes behind a higher-ranked request nobody renewed
+    desk = FleetTraffic([CROSSING])
+    assert desk.serve("a", (), [("crossing", 0)], priority=0, waiting_since=None, at=0.0)
+    # b (high priority) asks while a is in there, then turns elsewhere: asks for nothing
+    assert not desk.serve("b", (), [("crossing", 0)], priority=900, waiting_since=1.0, at=1.0)
+    assert not desk.serve("c", (), [("crossing", 0)], priority=0, waiting_since=1.0, at=1.0)
+    assert desk.serve("b", (), [], priority=900, waiting_since=None, at=2.0)
+    desk.serve("a", ("crossing",), [], priority=0, waiting_since=None, at=3.0)
+    assert desk.serve("c", (), [("crossing", 0)], priority=0, waiting_since=1.0, at=3.0)
+    assert dict(desk.zones.holders("crossing")) == {"c": 0}
+    assert "b" not in desk.zones.waiting()
