@@ -69,6 +69,7 @@ from planner.dwa_kernel import (
     P_HAS_NEXT,
     P_MAP_OX,
     P_MAP_RES,
+    P_MARGIN,
     P_RADIUS,
     P_REACH,
     P_STA_RANGE,
@@ -348,6 +349,7 @@ class DwaWorkspace:
         self.mode = MODE_IMPROVED if improved else MODE_CLASSIC
         p = np.zeros(N_PARAMS)
         p[P_DT], p[P_RADIUS], p[P_BRAKE] = cfg.rollout_dt, cfg.guard_radius, cfg.max_accel
+        p[P_MARGIN] = cfg.safety_margin
         p[P_STA_RANGE], p[P_DYN_RANGE] = cfg.static_range, cfg.dynamic_range
         p[P_W_HEAD], p[P_W_VEL] = cfg.heading_weight, cfg.velocity_weight
         p[P_W_STA] = cfg.static_weight if improved else cfg.classic_distance_weight

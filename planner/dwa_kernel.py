@@ -26,6 +26,7 @@ from planner.kinematics import sinc_half
 
 __all__ = [
     "INSIDE_CREEP_M",
+    "MARGIN_DIP_FRACTION",
     "MODE_CLASSIC",
     "MODE_IMPROVED",
     "N_COLS",
@@ -34,6 +35,7 @@ __all__ = [
     "braking_yaw_rate",
     "dwa_kernel",
     "snap_present_yaw_rate",
+    "static_guard",
 ]
 
 MODE_CLASSIC = 0
@@ -55,12 +57,33 @@ P_NX, P_NY, P_HAS_NEXT = 25, 26, 27
 P_CTRL_DT = 28
 P_W0 = 29
 P_V0 = 30
-N_PARAMS = 31
+P_MARGIN = 31
+N_PARAMS = 32
 
 # Inside a margin already (pushed there, or a person stepped up): the margin shrinks to
 # the present distance less this (m), so that moving away, or turning on the spot, stays
 # admissible while closing in does not.
 INSIDE_CREEP_M = 1e-9
+
+# At a wall's margin (within this fraction of the safety margin of it, either side) arcs may
+# dip this far below the margin: an AGV at rest right at it, its heading a hair towards the
+# wall, had no admissible forward arc (each starts along the heading and closes in), and the
+# heading term did not turn it away; it stood until its recovery gave up, and for good at a
+# lane's corner. Deeper than the floor so made, nothing may close in at all.
+MARGIN_DIP_FRACTION = 0.4
+
+
+@numba.njit(cache=True)
+def static_guard(c0: float, radius: float, margin: float) -> float:
+    """The distance (m) from the walls that no arc may come under, for an AGV ``c0`` m from
+    them, of guarded radius ``radius`` of which ``margin`` is safety margin (see
+    ``MARGIN_DIP_FRACTION``)."""
+    dip = MARGIN_DIP_FRACTION * margin
+    if c0 >= radius + dip:
+        return radius
+    if c0 > radius - dip:
+        return radius - dip
+    return c0 - INSIDE_CREEP_M
 
 # columns of the per-candidate output table: the command, the raw terms, the room before
 # the first contact of any kind / with the known map / with a sensed obstacle (m, inf if
@@ -536,7 +559,7 @@ def dwa_kernel(p: npt.NDArray[np.float64], n_v: int, n_w: int, steps: int, mode:
     # ---- known obstacles: the clearance field
     if has_map:
         c0 = _clearance(padded_clearance, p, p[P_X], p[P_Y])
-        sta_radius = c0 - INSIDE_CREEP_M if c0 < radius else radius
+        sta_radius = static_guard(c0, radius, p[P_MARGIN])
         reach = max(abs(p[P_V_LO]), abs(p[P_V_HI])) * horizon
         # clearance is 1-Lipschitz, its bilinear samples at most sqrt(2)-Lipschitz: far from
         # every wall no sample can be in range, and the loop is skipped

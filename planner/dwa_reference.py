@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from planner.dwa import DwaConfig, Obstacles, dynamic_window, refine_grid
-from planner.dwa_kernel import INSIDE_CREEP_M, braking_yaw_rate
+from planner.dwa_kernel import INSIDE_CREEP_M, braking_yaw_rate, static_guard
 from planner.grid import GridMap
 
 __all__ = ["ReferenceChoice", "dwa_step_loop"]
@@ -129,7 +129,7 @@ def dwa_step_loop(grid: GridMap | None, pose: tuple[float, float, float],
     obs = obstacles if obstacles is not None else Obstacles.from_points(np.zeros((0, 2)))
     x0, y0, _ = pose
     c0 = _clearance_at(grid, x0, y0)
-    sta_radius = c0 - INSIDE_CREEP_M if c0 < radius else radius
+    sta_radius = static_guard(c0, radius, cfg.safety_margin)
     rows: list[tuple[float, float, float, float, float, float, bool]] = []
     n_v, n_w = cfg.v_samples, cfg.w_samples
     ws = [w_lo if n_w == 1 else w_lo + (w_hi - w_lo) * j / (n_w - 1) for j in range(n_w)]

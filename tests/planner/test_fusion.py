@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from planner.dwa import DwaInputError, Obstacles
+from planner.dwa_kernel import MARGIN_DIP_FRACTION
 from planner.fusion import FusionConfig, FusionPlanner
 from planner.grid import GridMap
 from sim.paper.controllers import FusionController
@@ -366,3 +367,39 @@ def test_a_close_target_is_kept_only_while_it_leads_on() -> None:
     assert index_after(35.53, 39.28) == 2
     # the next in sight: passed, as always
     assert index_after(35.25, 39.22) == 2
+
+
+@pytest.mark.parametrize(("start", "goal"), [
+    ((35.52, 39.27, 0.73), (39.625, 41.375)),     # lane-P1-P2's exit, its north-east corner
+    ((35.52, 39.27, 0.81), (43.0, 40.5)),
+    ((36.69, 23.45, 3.12), (22.0, 22.5)),         # along the wall south of the lane's entrance
+])
+def test_an_agv_at_rest_right_at_its_margin_by_a_wall_drives_on(
+        start: tuple[float, float, float], goal: tuple[float, float]) -> None:
+    # The printing factory's own map; 0.552 m from the lane exit's corner, 0.55 m from the
+    # wall, the guarded radius 0.55 m. With no arc allowed under the margin, every forward
+    # arc closed in on the corner (each starts along the heading) and the AGV at the lane's
+    # exit stood through four recoveries (8 AGVs, seed 4, and 10 AGVs, seed 1, at f2c7900).
+    from fleet.site import load_site
+    from planner.kinematics import arc_pose
+
+    grid = load_site("printing-factory").grid
+    base = FusionConfig()
+    config = replace(base, dwa=replace(base.dwa, robot_radius=0.5, max_speed=1.2))
+    fp = FusionPlanner(grid, (*goal, None), config=config)
+    pose, vel = start, (0.0, 0.0)
+    closest = math.inf
+    events: list[str] = []
+    for k in range(300):
+        cmd = fp.step(pose, vel, None, t=k * 0.1)
+        events += list(cmd.decision.events)
+        vel = (cmd.v, cmd.w)
+        pose = arc_pose(*pose, cmd.v, cmd.w, 0.1)
+        closest = min(closest, fp._clearance(pose[0], pose[1]))
+        if fp.mode == "arrived":
+            break
+    assert fp.mode == "arrived", (pose, events)
+    assert not any(e.startswith("stuck") for e in events)
+    dwa = config.dwa
+    # it may dip under its margin by the fraction allowed, never nearer the wall than that
+    assert closest >= dwa.robot_radius + (1 - MARGIN_DIP_FRACTION) * dwa.safety_margin - 0.01
