@@ -652,8 +652,10 @@ class FusionPlanner:
             d = math.hypot(target[0] - x, target[1] - y)
             if d >= tol:
                 return
-            if not self._segment_clear(np.array((x, y)), successor, need) and (
-                    d > _PASS_ANYWAY_M or self._leads_on(x, y, target, successor, need)):
+            # (the way from the AGV is traced only when its answer matters, as before the
+            # close-target rule: for a target farther than 0.3 m, or one that leads on)
+            if (d > _PASS_ANYWAY_M or self._leads_on(x, y, target, successor, need)) and \
+                    not self._segment_clear(np.array((x, y)), successor, need):
                 return
             self._index += 1
 
