@@ -421,11 +421,12 @@ class FusionPlanner:
         if self._mode == "aligning" or (final and d_goal <= cfg.goal_tolerance_m):
             return self._align(here, vel, t, remaining, events)
 
-        if self._watchdog(remaining, t, events):
+        verdict = self._watchdog(remaining, t, events)
+        if verdict == "stuck":
             self._mode = "waiting"
             self._phase_start = t
             return self._recover(here, vel, rows, t, remaining, events)
-        if self._mode == "failed":
+        if verdict == "failed":
             return self._brake(here, vel, "failed", self._failed_reason, events)
 
         tx, ty = float(path[self._index, 0]), float(path[self._index, 1])
@@ -711,19 +712,20 @@ class FusionPlanner:
                                 dwa.max_yaw_rate, cfg.corner_error_m, self._top_speed))
 
     # ------------------------------------------------------------ watchdog
-    def _watchdog(self, remaining: float, t: float, events: list[str]) -> bool:
-        """Whether the AGV is stuck now (and a recovery begins); sets ``failed`` when it
-        is to give up."""
+    def _watchdog(self, remaining: float, t: float,
+                  events: list[str]) -> Literal["moving", "stuck", "failed"]:
+        """Whether the AGV is moving on, stuck now (and a recovery begins) or to give up
+        (mode ``failed`` set)."""
         cfg = self.config
         if remaining < self._best_remaining - cfg.stuck_progress_m:
             self._best_remaining = remaining
             self._best_time = self._progress_time = t
             self._streak = 0
-            return False
+            return "moving"
         if t - self._best_time < cfg.stuck_after_s:
-            return False
+            return "moving"
         if self._gave_up(t, remaining, events):
-            return False
+            return "failed"
         self._recoveries += 1
         self._streak += 1
         full = self._streak <= cfg.max_recoveries
@@ -732,7 +734,7 @@ class FusionPlanner:
                       + (f"recovery {self._streak} of {cfg.max_recoveries}" if full else
                          f"blocked: waiting {cfg.blocked_retry_s:.0f} s, then replanning")
                       + ")")
-        return True
+        return "stuck"
 
     def _gave_up(self, t: float, remaining: float, events: list[str]) -> bool:
         """With ``give_up_after_s`` set, give up (mode ``failed``) after that long without

@@ -84,11 +84,15 @@ def _wait_matching(entity: zenoh.Publisher | zenoh.Querier, *, timeout_s: float,
         undeclare(entity)
 
 
-def wait_for_subscriber(session: zenoh.Session, key_expr: str, *, timeout_s: float) -> None:
-    """Wait until some subscriber (in any session) matches ``key_expr``."""
+def wait_for_subscriber(session: zenoh.Session, key_expr: str, *, timeout_s: float,
+                        remote: bool = False) -> None:
+    """Wait until some subscriber matches ``key_expr``: in any session, or with ``remote``
+    in another one only (a session that subscribes to what it waits for would otherwise
+    match itself at once, before the router has heard of the others)."""
+    where = zenoh.Locality.REMOTE if remote else zenoh.Locality.ANY
     _wait_matching(
-        session.declare_publisher(key_expr), timeout_s=timeout_s,
-        what=f"a subscriber matching {key_expr}",
+        session.declare_publisher(key_expr, allowed_destination=where), timeout_s=timeout_s,
+        what=f"a{' remote' if remote else ''} subscriber matching {key_expr}",
     )
 
 

@@ -346,8 +346,9 @@ def test_an_agent_shares_only_its_own_intent_and_sees_the_others(site: Site) -> 
         subscribe_json(agv1, pattern, Msg, at_agv1, name="agv-1"),
         subscribe_json(agv2, pattern, Msg, at_agv2, name="agv-2"),
     ):
-        wait_for_subscriber(agv1, intent("agv-1"), timeout_s=PROMPT_S)
-        wait_for_subscriber(agv2, intent("agv-2"), timeout_s=PROMPT_S)
+        # remote: each session's own subscriber matches its key at once
+        wait_for_subscriber(agv1, intent("agv-1"), timeout_s=PROMPT_S, remote=True)
+        wait_for_subscriber(agv2, intent("agv-2"), timeout_s=PROMPT_S, remote=True)
         # the forgery first, on the same link as the real one that follows
         publish_json(agv1, intent("agv-2"), Msg(text="forged"))
         publish_json(agv1, intent("agv-1"), Msg(text="mine"))
