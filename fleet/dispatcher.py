@@ -87,6 +87,7 @@ Pose = tuple[float, float, float]
 
 # errorTypes with which an agent refuses an order (fleet.protocol.order_rules.ErrorType)
 _REJECTIONS = frozenset({"validationError", "orderError", "orderUpdateError"})
+_NO_ROUTE = "noRouteError"      # the agent's planner finds no way to the node it drives to
 _RUNNING = frozenset({ActionStatus.INITIALIZING, ActionStatus.RUNNING, ActionStatus.PAUSED})
 
 
@@ -125,6 +126,13 @@ class DispatcherConfig:
     spot_retry_s: a parking spot whose way an AGV gave up (``parking_abandoned``) is
         not chosen for that AGV again for this long (one AGV walled off from its spot
         behind a held crossing was sent back to the same spot nine times in 20 minutes).
+    no_route_after_s: an AGV on its way to a pickup (nothing on board) whose agent has
+        reported ``noRouteError`` for this long gives the job back: its order is
+        cancelled, the job queued again (``way_blocked``). A pallet left across the only
+        aisle to a reel store makes the store unreachable for as long as it stands; the
+        AGV is free meanwhile for work it can reach. None: never.
+    blocked_retry_s: after a ``way_blocked``, no job is assigned to pick up at that
+        station for this long (the next AGV sent would find the same way blocked).
     """
 
     policy: Policy = Policy.HUNGARIAN
@@ -142,6 +150,8 @@ class DispatcherConfig:
     dropoff_queue: int = 2
     occupied_m: float = 0.75
     spot_retry_s: float = 600.0
+    no_route_after_s: float | None = 45.0
+    blocked_retry_s: float = 120.0
     weights: CostWeights = field(default_factory=CostWeights)
 
     def __post_init__(self) -> None:
@@ -152,6 +162,11 @@ class DispatcherConfig:
             raise ValueError(f"occupied_m must be >= 0 m, got {self.occupied_m}")
         if not self.spot_retry_s >= 0:
             raise ValueError(f"spot_retry_s must be >= 0 s, got {self.spot_retry_s}")
+        if self.no_route_after_s is not None and not self.no_route_after_s > 0:
+            raise ValueError(f"no_route_after_s must be > 0 s or None, got "
+                             f"{self.no_route_after_s}")
+        if not self.blocked_retry_s >= 0:
+            raise ValueError(f"blocked_retry_s must be >= 0 s, got {self.blocked_retry_s}")
 
 
 @dataclass(frozen=True)
@@ -201,7 +216,9 @@ class Dispatcher:
         self.now = start_time
         self.counters = {"rounds": 0, "assignments": 0, "reassignments": 0, "stuck_events": 0,
                          "agents_lost": 0, "recoveries": 0, "orders_rejected": 0,
-                         "evacuations": 0, "parking_abandoned": 0}
+                         "evacuations": 0, "parking_abandoned": 0, "ways_blocked": 0}
+        # pickup station -> site time (s) until which no job is assigned to pick up there
+        self._blocked_until: dict[str, float] = {}
         self._recover_from_store()
 
     # ================================================================ job API
@@ -313,6 +330,10 @@ class Dispatcher:
         if now - self._last_chores < self.config.chores_period_s:
             return self.take_outgoing()
         self._last_chores = now
+        for station, until in list(self._blocked_until.items()):
+            if until <= now:                  # its jobs may be assigned again
+                del self._blocked_until[station]
+                self._round_needed = True
         if self.config.coordination:
             self._break_deadlocks(now)
         for record in self._agvs.values():
@@ -341,7 +362,8 @@ class Dispatcher:
         horizon = now + self.config.lookahead_s
         pending = {r.pending_job_id: r.id for r in self._agvs.values()
                    if r.pending_job_id is not None}
-        jobs = [j for j in self.store.by_state(JobState.QUEUED) if j.release_time <= horizon]
+        jobs = [j for j in self.store.by_state(JobState.QUEUED) if j.release_time <= horizon
+                and self._blocked_until.get(j.pickup, -math.inf) <= now]
         jobs += [self.store.get(job_id) for job_id in pending]
         if self.config.one_per_station:
             jobs = self._one_per_station(jobs, pending)
@@ -596,6 +618,11 @@ class Dispatcher:
         record.agent_free = agent_is_free(state)
         record.last_state_at = at
         record.errors = tuple(e.error_type for e in state.errors)
+        if record.order_id and state.order_id == record.order_id and _NO_ROUTE in record.errors:
+            if record.no_route_since is None:
+                record.no_route_since = at
+        else:
+            record.no_route_since = None
         if record.order_id and state.order_id == record.order_id:
             for err in state.errors:
                 refs = {r.reference_key: r.reference_value for r in err.error_references or ()}
@@ -724,6 +751,8 @@ class Dispatcher:
             return
         if record.mode is not AgvMode.JOB or record.pose is None:
             return
+        if self._give_back_blocked(record, now):
+            return
         last = record.progress_pose
         if last is None or math.hypot(record.pose[0] - last[0],
                                       record.pose[1] - last[1]) >= self.config.progress_m:
@@ -741,6 +770,30 @@ class Dispatcher:
             self._event(now, "stuck", f"{record.id} made no progress for "
                         f"{now - record.progress_at:.0f} s on {record.job_id}", level="warn",
                         agv_id=record.id, job_id=record.job_id)
+
+    def _give_back_blocked(self, record: AgvRecord, now: float) -> bool:
+        """An AGV bound for a pickup whose way has stayed blocked for ``no_route_after_s``
+        (the agent reports no route) gives its job back (see
+        :attr:`DispatcherConfig.no_route_after_s`); whether it did, or is doing so."""
+        limit, since = self.config.no_route_after_s, record.no_route_since
+        if limit is None or since is None or now - since < limit or record.job_id is None:
+            return False
+        if record.cancel_sent_at >= since:            # given back already: not heard yet
+            if now - record.cancel_sent_at > self.config.resend_after_s:
+                self._send_cancel(record, now)
+            return True
+        job = self.store.get(record.job_id)
+        if job.state not in (JobState.ASSIGNED, JobState.TO_PICKUP) or record.loaded:
+            return False                              # a load on board goes nowhere else
+        self._blocked_until[job.pickup] = now + self.config.blocked_retry_s
+        self.counters["ways_blocked"] += 1
+        self._event(now, "way_blocked", f"{record.id} has found no way to {job.pickup} for "
+                    f"{now - since:.0f} s: {job.id} queued again, none sent to "
+                    f"{job.pickup} for {self.config.blocked_retry_s:.0f} s", level="warn",
+                    agv_id=record.id, job_id=job.id)
+        self._send_cancel(record, now)
+        record.progress_at = now                      # the cancel is no lack of progress
+        return True
 
     def _watch_parking(self, record: AgvRecord, now: float) -> None:
         """A way to a parking spot that stays blocked (a person, a pallet, an AGV in the

@@ -81,6 +81,7 @@ class AgvRecord:
     stuck_flagged: bool = False
     given_up: dict[str, float] = field(default_factory=dict)  # parking spot -> when
     errors: tuple[str, ...] = field(default_factory=tuple)
+    no_route_since: float | None = None    # our order's agent has reported no route since
 
     @property
     def id(self) -> str:

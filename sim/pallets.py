@@ -113,6 +113,24 @@ class PalletField:
             self.outline.setflags(write=False)
         return changed
 
+    def place(self, rect: tuple[float, float, float, float], *, until: float) -> str:
+        """Put a pallet down by hand (a scenario, a test): ``rect`` [x0, y0, x1, y1] (m),
+        gone at site time ``until`` (s); no placement rule applies and no random number is
+        drawn. Returns its id."""
+        box = np.asarray(rect, dtype=np.float64).reshape(4)
+        if not (np.isfinite(box).all() and box[2] > box[0] and box[3] > box[1]):
+            raise ValueError(f"a pallet needs a finite rect with x0 < x1 and y0 < y1, got {rect}")
+        pallet_id = f"pallet-{self._count}"
+        self._count += 1
+        self.ids = [*self.ids, pallet_id]
+        self._expires.append(float(until))
+        self.rects = np.vstack([self.rects, box[None, :]])
+        self.version += 1
+        self.outline = _outlines(self.rects, _OUTLINE_SPACING_M)
+        self.rects.setflags(write=False)
+        self.outline.setflags(write=False)
+        return pallet_id
+
     def _find_place(self, agv_xy: FloatArray, agv_r: FloatArray,
                     person_xy: FloatArray) -> FloatArray | None:
         cfg, rng = self.config, self._rng

@@ -300,6 +300,7 @@ class FleetRunner:
             extra={"deadlocks_detected": float(self.dispatcher.traffic.deadlocks_detected),
                    "evacuations": float(c["evacuations"]),
                    "parking_abandoned": float(c["parking_abandoned"]),
+                   "ways_blocked": float(c["ways_blocked"]),
                    "zone_leases": float(self.dispatcher.traffic.zones.granted_count)})
 
 def run_digest(site: Site, config: RunConfig) -> str:

@@ -440,6 +440,7 @@ class WorldNode:
                 "deadlocks_detected": float(counters["deadlocks_detected"]),
                 "evacuations": float(counters.get("evacuations", 0)),
                 "parking_abandoned": float(counters.get("parking_abandoned", 0)),
+                "ways_blocked": float(counters.get("ways_blocked", 0)),
                 "zone_leases": float(counters["zone_leases"])})
         self.kpis = kpis
         self.digest = self.ledger.digest(kpis)

@@ -321,3 +321,51 @@ def test_a_bad_dispatcher_config_is_refused_with_the_field_named() -> None:
         DispatcherConfig(occupied_m=float("nan"))
     with pytest.raises(ValueError, match="spot_retry_s"):
         DispatcherConfig(spot_retry_s=-1.0)
+    with pytest.raises(ValueError, match="no_route_after_s"):
+        DispatcherConfig(no_route_after_s=0.0)
+    with pytest.raises(ValueError, match="blocked_retry_s"):
+        DispatcherConfig(blocked_retry_s=-1.0)
+
+
+def test_a_pickup_whose_way_stays_blocked_is_given_back_and_done_once_clear(
+        tmp_path: Path) -> None:
+    # A at the end of a 1.5 m dead-end corridor; a pallet across its mouth: v1, sent to
+    # pick up at A, finds no way; it gives the job back instead of standing there with it
+    site = site_from_data({
+        "name": "corridor",
+        "map": {"resolution": 0.25, "size_m": [20.0, 10.0],
+                "obstacles": [[2.5, 5.0, 2.75, 10.0], [4.25, 5.0, 4.5, 10.0]]},
+        "stations": [{"name": "A", "kind": "paper_roll_store", "pose": [3.5, 9.0, 1.5708],
+                      "service_s": 3},
+                     {"name": "B", "kind": "press_feed", "pose": [15.0, 2.0, 0.0],
+                      "service_s": 3}],
+        "fleet": {"payload_kg": 1000, "agvs": [{"id": "v1", "start": [10.0, 3.0, 0.0]}]},
+    }, source="<corridor>")
+    cfg = DispatcherConfig(no_route_after_s=30.0, blocked_retry_s=100.0)
+    runner = FleetRunner(site, RunConfig(agvs=1, hours=1.0, store_path=tmp_path / "j.db",
+                                         dispatcher=cfg))
+    try:
+        runner.start()
+        runner.world.pallets.place((2.75, 5.5, 4.25, 6.3), until=200.0)
+        job = runner.dispatcher.submit(_job(pickup="A", dropoff="B"), at=0.0).job
+        counters = runner.dispatcher.counters
+        t_blocked = _run_until(runner, lambda: counters["ways_blocked"] >= 1, 150.0)
+        assert counters["ways_blocked"] == 1
+        events = [e for e in runner.dispatcher.take_events() if e.kind == "way_blocked"]
+        assert len(events) == 1 and events[0].agv_id == "v1" and "A" in events[0].text
+        # the cancel reaches v1: the job is queued again and v1 is free, not stuck with it
+        _run_until(runner, lambda: runner.store.get(job.id).state is JobState.QUEUED,
+                   t_blocked + 10.0)
+        assert runner.store.get(job.id).state is JobState.QUEUED
+        assert runner.dispatcher.agv("v1").job_id is None
+        # no AGV is sent to A while the block stands (blocked_retry_s)
+        _run_until(runner, lambda: runner.store.get(job.id).state is not JobState.QUEUED,
+                   t_blocked + 95.0)
+        assert runner.store.get(job.id).state is JobState.QUEUED
+        # the pallet is gone at 200 s; after the retry time the job is done
+        _run_until(runner, lambda: runner.store.get(job.id).state is JobState.DONE, 600.0)
+        assert runner.store.get(job.id).state is JobState.DONE
+        assert counters["stuck_events"] == 0
+        assert runner.world.collisions == []
+    finally:
+        runner.close()

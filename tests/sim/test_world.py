@@ -241,3 +241,24 @@ def test_a_person_stops_for_an_agv_on_the_walkway_and_turns_back() -> None:
     # it came up to the AGV, waited within the yield gap, and went away again
     assert stopped_at and max(stopped_at) < 0.6
     assert gaps[-1] > 1.0 or max(gaps[-600:]) > 1.0
+
+
+def test_a_pallet_put_down_by_hand_is_sensed_bumped_and_gone_on_time() -> None:
+    world = World(room_site(fleet={"agvs": [{"id": "a1", "start": [3.0, 2.0, 0.0]}]}))
+    world.reset(seed=0)
+    pid = world.pallets.place((4.0, 1.5, 4.8, 2.7), until=30.0)
+    obs = world.step({"a1": (0.0, 0.0)})
+    seen = obs.agvs["a1"].sensed
+    assert np.any(seen.kind == SensedKind.PALLET)
+    assert pid in world.state().pallet_ids
+    events = []
+    for _ in range(100):                      # 10 s east, straight into it
+        obs = world.step({"a1": (0.5, 0.0)})
+        events += obs.collisions
+    assert [e.kind for e in events] == [ContactKind.PALLET] and events[0].other == pid
+    assert obs.agvs["a1"].bumper
+    while world.t < 30.0 + 0.15:
+        world.step({"a1": (0.0, 0.0)})
+    assert pid not in world.state().pallet_ids
+    with pytest.raises(ValueError, match="x0 < x1"):
+        world.pallets.place((5.0, 1.0, 4.0, 2.0), until=60.0)
