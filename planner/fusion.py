@@ -32,6 +32,13 @@ What it does, in order:
    turning on the spot (the speed cap has slowed the AGV to a creep by then); in
    a tight spot (walls within 0.25 m of the guarded footprint) already one more
    than ``tight_turn_rad`` off, since creeping forward there only closes in.
+   An AGV at rest inside its safety margin by a wall, whose DWA would have it
+   stand (every forward arc starts along the heading and closes in on the
+   wall, and the heading term keeps it facing its target), first backs out of
+   the margin: it turns to the heading nearest its target within
+   ``_ESCAPE_CONE_RAD`` of the way the clearance grows fastest, and drives on
+   to a point ``_ESCAPE_M`` along it until it is a margin clear of the guard
+   radius (or has gone that far, or ``_ESCAPE_S`` have passed).
 4. Replans when an obstacle that has stayed (slower than ``static_speed_mps``)
    has blocked the path ahead for ``blocked_after_s``, stamping it into its own
    copy of the map (:class:`~planner.obstacle_memory.ObstacleMemory`, which
@@ -110,6 +117,14 @@ __all__ = [
 _PASS_ANYWAY_M = 0.3
 # a new path that runs into a slow sensed obstacle is planned again round it this often
 _RESTAMPS = 3
+# out of a wall's margin (3. of the module docstring): headings up to this far (rad) from
+# the clearance's steepest rise move away from the wall to first order; the point driven to
+# lies this far (m) along the one chosen, given up after this long (s); the clearance's
+# slope is probed this far (m) either side (the refined field is bilinear in 0.25 m cells)
+_ESCAPE_CONE_RAD = math.radians(75.0)
+_ESCAPE_M = 0.6
+_ESCAPE_S = 15.0
+_ESCAPE_PROBE_M = 0.05
 _NO_ROWS = np.zeros((0, 5))
 _NO_ROWS.setflags(write=False)
 _NO_OBSTACLES = Obstacles.none()
@@ -344,6 +359,8 @@ class FusionPlanner:
         self._progress_time = 0.0
         self._phase_start = 0.0
         self._back_from: tuple[float, float] | None = None
+        # out of a wall's margin: the point driven to, from where, since when
+        self._escape: tuple[float, float, float, float, float] | None = None
         self._last_plan_try = -math.inf
         self._failed_search: tuple[GridMap, tuple[int, int], tuple[int, int],
                                    PlannerError] | None = None
@@ -430,6 +447,9 @@ class FusionPlanner:
             return self._brake(here, vel, "failed", self._failed_reason, events)
 
         tx, ty = float(path[self._index, 0]), float(path[self._index, 1])
+        escape = self._escape_point(x, y, t)
+        if escape is not None:
+            tx, ty = escape
         target = (tx, ty)
         dwa = cfg.dwa
         if v < dwa.min_speed:
@@ -447,19 +467,68 @@ class FusionPlanner:
                 and not threatened(x, y, rows, dwa.predict_time, dwa.robot_radius + 0.5)):
             # a DWA scores the heading at the end of its rollouts and, with the yaw rate it
             # has now, may go the long way round; a circle turns on the spot, the short way
-            return self._turn_towards(here, vel, bearing, remaining, events)
+            return self._turn_towards(here, vel, bearing, remaining, events,
+                                      towards=None if escape is None
+                                      else "out of a wall's margin")
         # a rollout that comes this close to the current target has done its job: its
         # heading there is scored against the next target (not so far out that it cuts
         # the corner the target stands at)
-        reach = cfg.goal_tolerance_m if final else cfg.node_reach_m
-        nxt = None if final else (float(path[self._index + 1, 0]),
-                                  float(path[self._index + 1, 1]))
+        if escape is not None:
+            reach, nxt = 0.0, None
+        else:
+            reach = cfg.goal_tolerance_m if final else cfg.node_reach_m
+            nxt = None if final else (float(path[self._index + 1, 0]),
+                                      float(path[self._index + 1, 1]))
         res = dwa_step(self._local, here, vel, target, obs, config=dwa, target_reach=reach,
                        next_target=nxt, speed_cap=cap, with_candidates=cfg.with_candidates,
                        workspace=self._dwa_ws)
-        reason = res.stop_reason or f"DWA towards path node {self._index}"
+        if escape is None and res.v == 0.0 and abs(v) <= cfg.creep_speed_mps \
+                and cap > cfg.creep_speed_mps and self._clearance(x, y) < dwa.guard_radius \
+                and not threatened(x, y, rows, dwa.predict_time, dwa.robot_radius + 0.5):
+            escape = self._begin_escape(x, y, target, t, events)
+            if escape is not None:
+                bearing = _wrap(math.atan2(escape[1] - y, escape[0] - x) - th)
+                return self._turn_towards(here, vel, bearing, remaining, events,
+                                          towards="out of a wall's margin")
+        if escape is not None:
+            reason = res.stop_reason or "DWA out of a wall's margin"
+        else:
+            reason = res.stop_reason or f"DWA towards path node {self._index}"
         return FusionCommand(res.v, res.w, self._decision("tracking", reason, target,
                                                           remaining, events, cap, res))
+
+    # ---------------------------------------------------------------- escape
+    def _begin_escape(self, x: float, y: float, target: tuple[float, float], t: float,
+                      events: list[str]) -> tuple[float, float] | None:
+        """Start backing out of a wall's margin (see the module docstring, 3.); the point
+        to drive to, or None where the clearance has no direction to grow in."""
+        h = _ESCAPE_PROBE_M
+        gx = self._clearance(x + h, y) - self._clearance(x - h, y)
+        gy = self._clearance(x, y + h) - self._clearance(x, y - h)
+        if math.hypot(gx, gy) < 1e-6:
+            return None
+        up = math.atan2(gy, gx)
+        off = _wrap(math.atan2(target[1] - y, target[0] - x) - up)
+        heading = up + min(max(off, -_ESCAPE_CONE_RAD), _ESCAPE_CONE_RAD)
+        ex, ey = x + _ESCAPE_M * math.cos(heading), y + _ESCAPE_M * math.sin(heading)
+        if self._clearance(ex, ey) <= self._clearance(x, y):
+            return None
+        self._escape = (ex, ey, x, y, t)
+        events.append(f"inside the margin by a wall ({self._clearance(x, y):.3f} m): "
+                      f"backing out towards ({ex:.2f}, {ey:.2f})")
+        return ex, ey
+
+    def _escape_point(self, x: float, y: float, t: float) -> tuple[float, float] | None:
+        """The point an escape from a wall's margin drives to, or None (none, or over)."""
+        if self._escape is None:
+            return None
+        ex, ey, x0, y0, t0 = self._escape
+        dwa = self.config.dwa
+        if (self._clearance(x, y) >= dwa.guard_radius + dwa.safety_margin
+                or math.hypot(x - x0, y - y0) >= _ESCAPE_M or t - t0 > _ESCAPE_S):
+            self._escape = None
+            return None
+        return ex, ey
 
     # ---------------------------------------------------------------- people
     def _in_grid_frame(self, points: npt.NDArray[np.float64] | None
@@ -824,14 +893,16 @@ class FusionPlanner:
             + 1.0
 
     def _turn_towards(self, pose: tuple[float, float, float], vel: tuple[float, float],
-                      bearing: float, remaining: float, events: list[str]) -> FusionCommand:
-        """Turn on the spot, the short way, towards the current target."""
+                      bearing: float, remaining: float, events: list[str], *,
+                      towards: str | None = None) -> FusionCommand:
+        """Turn on the spot, the short way, towards the current target (``towards`` says
+        what it is when not the path node)."""
         d = self.config.dwa
         w_stop = math.sqrt(2.0 * d.max_yaw_accel * abs(bearing))
         w_cmd = math.copysign(min(w_stop, d.max_yaw_rate), bearing)
+        what = towards or f"towards path node {self._index}"
         return self._command(pose, vel, (0.0, w_cmd), "tracking",
-                             f"turning on the spot towards path node {self._index} "
-                             f"({bearing:+.2f} rad)", events)
+                             f"turning on the spot {what} ({bearing:+.2f} rad)", events)
 
     def _approach(self, pose: tuple[float, float, float], vel: tuple[float, float], cap: float,
                   remaining: float, events: list[str]) -> FusionCommand:

@@ -373,6 +373,7 @@ def test_a_close_target_is_kept_only_while_it_leads_on() -> None:
     ((35.52, 39.27, 0.73), (39.625, 41.375)),     # lane-P1-P2's exit, its north-east corner
     ((35.52, 39.27, 0.81), (43.0, 40.5)),
     ((36.69, 23.45, 3.12), (22.0, 22.5)),         # along the wall south of the lane's entrance
+    ((34.624, 23.623, -3.023), (30.0, 25.25)),    # under the entrance's south-west corner
 ])
 def test_an_agv_at_rest_right_at_its_margin_by_a_wall_drives_on(
         start: tuple[float, float, float], goal: tuple[float, float]) -> None:
