@@ -222,7 +222,7 @@ class ZenohLeaseClient:
     def _query(self, ops: LeaseOps, tick: int, t: float) -> LeaseQuery:
         return LeaseQuery(serial=self.serial, tick=tick, t=max(t, 0.0),
                           releases=ops.releases,
-                          chain=tuple(ChainZone(zone=n, direction=d)  # type: ignore[arg-type]
+                          chain=tuple(ChainZone(zone=n, direction=d)
                                       for n, d in ops.chain),
                           waiting_since=ops.waiting_since)
 

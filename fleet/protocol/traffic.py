@@ -25,7 +25,7 @@ answers each at once.
 
 from __future__ import annotations
 
-from typing import Annotated, Literal, Self
+from typing import Annotated, Self
 
 from pydantic import Field, model_validator
 
@@ -115,7 +115,8 @@ class ChainZone(ApiModel):
     message_type = "ChainZone"
 
     zone: ZoneName
-    direction: Literal[-1, 0, 1]
+    # strict: JSON's 1.0 or true is no direction (lax validation would take either as 1)
+    direction: Annotated[int, Field(strict=True, ge=-1, le=1)]
 
 
 class LeaseQuery(ApiModel):

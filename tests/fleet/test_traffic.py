@@ -120,3 +120,23 @@ def test_an_agv_that_no_longer_asks_for_a_zone_keeps_nobody_out_of_it() -> None:
     assert desk.serve("c", (), [("crossing", 0)], priority=0, waiting_since=1.0, at=3.0)
     assert dict(desk.zones.holders("crossing")) == {"c": 0}
     assert "b" not in desk.zones.waiting()
+
+
+def test_forgetting_a_lost_agv_frees_its_leases_requests_and_waits() -> None:
+    desk = FleetTraffic([CROSSING, LANE])
+    assert desk.serve("a", (), [("crossing", 0)], priority=0, waiting_since=None, at=0.0)
+    assert not desk.serve("b", (), [("crossing", 0)], priority=0, waiting_since=0.0, at=0.0)
+    desk.report("b", [], rank_key(0, 0.0, "b"))
+    desk.report("a", ["b"], rank_key(0, None, "a"))
+    assert desk.waits.cycles() == [["a", "b"]]
+    # a is lost while it holds the crossing and waits for b
+    desk.forget("a")
+    assert dict(desk.zones.holders("crossing")) == {}
+    assert desk.waits.cycles() == [] and "a" not in desk.ranks
+    assert desk.serve("b", (), [("crossing", 0)], priority=0, waiting_since=0.0, at=1.0)
+    # forgetting a waiting AGV drops its request: it keeps nobody out any longer
+    assert not desk.serve("c", (), [("crossing", 0)], priority=900, waiting_since=1.0, at=1.0)
+    desk.forget("c")
+    assert "c" not in desk.zones.waiting()
+    desk.serve("b", ("crossing",), [], priority=0, waiting_since=None, at=2.0)
+    assert desk.serve("d", (), [("crossing", 0)], priority=0, waiting_since=None, at=2.0)

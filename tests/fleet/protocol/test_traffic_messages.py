@@ -169,6 +169,14 @@ def test_an_unknown_field_inside_a_chain_zone_is_refused_where_it_is() -> None:
     assert (error.field, error.reason) == ("chain[1].speed", "unknown field")
 
 
+@pytest.mark.parametrize("direction", [1.0, True, 2, -2, "1"])
+def test_a_chain_zone_direction_other_than_minus_one_zero_or_one_is_refused(
+        direction: object) -> None:
+    error = _refusal(LeaseQuery, _with(LeaseQuery, chain=[
+        {"zone": "lane", "direction": direction}]))
+    assert error.field == "chain[0].direction"
+
+
 NON_FINITE: list[tuple[type[Any], str, bytes]] = [
     (TrafficIntent, "t", b"NaN"), (TrafficIntent, "x", b"NaN"), (TrafficIntent, "y", b"-Infinity"),
     (TrafficIntent, "radius", b"NaN"), (TrafficIntent, "waiting_since", b"Infinity"),
