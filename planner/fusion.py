@@ -125,6 +125,7 @@ _ESCAPE_CONE_RAD = math.radians(75.0)
 _ESCAPE_M = 0.6
 _ESCAPE_S = 15.0
 _ESCAPE_PROBE_M = 0.05
+_ESCAPE_WHAT = "out of a wall's margin"
 _NO_ROWS = np.zeros((0, 5))
 _NO_ROWS.setflags(write=False)
 _NO_OBSTACLES = Obstacles.none()
@@ -468,8 +469,7 @@ class FusionPlanner:
             # a DWA scores the heading at the end of its rollouts and, with the yaw rate it
             # has now, may go the long way round; a circle turns on the spot, the short way
             return self._turn_towards(here, vel, bearing, remaining, events,
-                                      towards=None if escape is None
-                                      else "out of a wall's margin")
+                                      towards=None if escape is None else _ESCAPE_WHAT)
         # a rollout that comes this close to the current target has done its job: its
         # heading there is scored against the next target (not so far out that it cuts
         # the corner the target stands at)
@@ -489,9 +489,9 @@ class FusionPlanner:
             if escape is not None:
                 bearing = _wrap(math.atan2(escape[1] - y, escape[0] - x) - th)
                 return self._turn_towards(here, vel, bearing, remaining, events,
-                                          towards="out of a wall's margin")
+                                          towards=_ESCAPE_WHAT)
         if escape is not None:
-            reason = res.stop_reason or "DWA out of a wall's margin"
+            reason = res.stop_reason or f"DWA {_ESCAPE_WHAT}"
         else:
             reason = res.stop_reason or f"DWA towards path node {self._index}"
         return FusionCommand(res.v, res.w, self._decision("tracking", reason, target,
@@ -511,10 +511,11 @@ class FusionPlanner:
         off = _wrap(math.atan2(target[1] - y, target[0] - x) - up)
         heading = up + min(max(off, -_ESCAPE_CONE_RAD), _ESCAPE_CONE_RAD)
         ex, ey = x + _ESCAPE_M * math.cos(heading), y + _ESCAPE_M * math.sin(heading)
-        if self._clearance(ex, ey) <= self._clearance(x, y):
+        here = self._clearance(x, y)
+        if self._clearance(ex, ey) <= here:
             return None
         self._escape = (ex, ey, x, y, t)
-        events.append(f"inside the margin by a wall ({self._clearance(x, y):.3f} m): "
+        events.append(f"inside the margin by a wall ({here:.3f} m): "
                       f"backing out towards ({ex:.2f}, {ey:.2f})")
         return ex, ey
 

@@ -34,13 +34,24 @@ from sim.kpi import Kpis, summarise_jobs
 from sim.production import JobRelease
 from sim.world import World, WorldState
 
-__all__ = ["PRIORITY_SCALE", "FleetLedger", "RunLabels", "release_spec"]
+__all__ = ["PRIORITY_SCALE", "FleetLedger", "RunLabels", "release_spec", "traffic_extra"]
 
 PRIORITY_SCALE = 10
 """Site priorities run 0..10, job priorities 0..1000: one site point is ten job points."""
 
 # KPI fields that differ from run to run of one seed: kept out of the digest.
 _WALL_FIELDS = ("wall_seconds", "real_time_factor")
+
+
+def traffic_extra(counters: Mapping[str, int]) -> dict[str, float]:
+    """The KPIs' ``extra`` of a coordinated run, from the dispatcher's counters merged with
+    its traffic desk's (``deadlocks_detected``, ``zone_leases``): the same for the runner
+    and the world node, so that both runtimes report the same figures."""
+    return {"deadlocks_detected": float(counters["deadlocks_detected"]),
+            "evacuations": float(counters.get("evacuations", 0)),
+            "parking_abandoned": float(counters.get("parking_abandoned", 0)),
+            "ways_blocked": float(counters.get("ways_blocked", 0)),
+            "zone_leases": float(counters["zone_leases"])}
 
 
 def release_spec(release: JobRelease) -> JobSpec:

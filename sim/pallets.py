@@ -101,16 +101,10 @@ class PalletField:
             if rect is None:
                 self.skipped += 1
                 continue
-            self.ids.append(f"pallet-{self._count}")
-            self._count += 1
-            self._expires.append(t + float(self._rng.exponential(self.config.mean_lifetime_s)))
-            self.rects = np.vstack([self.rects, rect[None, :]])
+            self._add(rect, t + float(self._rng.exponential(self.config.mean_lifetime_s)))
             changed = True
         if changed:
-            self.version += 1
-            self.outline = _outlines(self.rects, _OUTLINE_SPACING_M)
-            self.rects.setflags(write=False)
-            self.outline.setflags(write=False)
+            self._publish()
         return changed
 
     def place(self, rect: tuple[float, float, float, float], *, until: float) -> str:
@@ -120,16 +114,25 @@ class PalletField:
         box = np.asarray(rect, dtype=np.float64).reshape(4)
         if not (np.isfinite(box).all() and box[2] > box[0] and box[3] > box[1]):
             raise ValueError(f"a pallet needs a finite rect with x0 < x1 and y0 < y1, got {rect}")
+        pallet_id = self._add(box, float(until))
+        self._publish()
+        return pallet_id
+
+    def _add(self, rect: FloatArray, expires: float) -> str:
+        """Append one pallet (``_publish`` makes it seen); its id."""
         pallet_id = f"pallet-{self._count}"
         self._count += 1
-        self.ids = [*self.ids, pallet_id]
-        self._expires.append(float(until))
-        self.rects = np.vstack([self.rects, box[None, :]])
+        self.ids.append(pallet_id)
+        self._expires.append(expires)
+        self.rects = np.vstack([self.rects, rect[None, :]])
+        return pallet_id
+
+    def _publish(self) -> None:
+        """After a change: a new version, the outline rebuilt, both arrays read-only."""
         self.version += 1
         self.outline = _outlines(self.rects, _OUTLINE_SPACING_M)
         self.rects.setflags(write=False)
         self.outline.setflags(write=False)
-        return pallet_id
 
     def _find_place(self, agv_xy: FloatArray, agv_r: FloatArray,
                     person_xy: FloatArray) -> FloatArray | None:

@@ -63,7 +63,7 @@ from fleet.site import Site
 from fleet.store import JobStore
 from fleet.telemetry.frames import FleetEvent, SiteView, TelemetryFrame
 from sim.kpi import Kpis
-from sim.lockstep import FleetLedger, RunLabels, release_spec
+from sim.lockstep import FleetLedger, RunLabels, release_spec, traffic_extra
 from sim.production import JobRelease
 from sim.telemetry import FrameBuilder, site_view_of
 from sim.world import StepResult, World, WorldConfig
@@ -294,14 +294,12 @@ class FleetRunner:
         kpis = self.ledger.kpis(RunLabels(cfg.seed, str(cfg.policy), cfg.coordination),
                                 world=self.world, jobs=self.store.jobs(), counters=c,
                                 end=end, wall=wall)
+        desk = self.dispatcher.traffic
         return replace(
             kpis, yields=sum(a.yields for a in self.traffic.values()),
-            deadlocks_resolved=self.dispatcher.traffic.deadlocks_resolved,
-            extra={"deadlocks_detected": float(self.dispatcher.traffic.deadlocks_detected),
-                   "evacuations": float(c["evacuations"]),
-                   "parking_abandoned": float(c["parking_abandoned"]),
-                   "ways_blocked": float(c["ways_blocked"]),
-                   "zone_leases": float(self.dispatcher.traffic.zones.granted_count)})
+            deadlocks_resolved=desk.deadlocks_resolved,
+            extra=traffic_extra({**c, "deadlocks_detected": desk.deadlocks_detected,
+                                 "zone_leases": desk.zones.granted_count}))
 
 def run_digest(site: Site, config: RunConfig) -> str:
     """The trajectory-and-KPI digest of one run, for determinism checks."""

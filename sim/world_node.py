@@ -82,7 +82,7 @@ from fleet.runtime.tokens import TokenTracker
 from fleet.site import Site
 from fleet.transport import BadRequestError, QueryError, WaitTimeoutError, wait_for_queryable
 from sim.kpi import Kpis
-from sim.lockstep import FleetLedger, RunLabels, release_spec
+from sim.lockstep import FleetLedger, RunLabels, release_spec, traffic_extra
 from sim.production import JobRelease
 from sim.sensor import SensedPoints
 from sim.world import StepResult, World, WorldConfig
@@ -436,12 +436,7 @@ class WorldNode:
                                 cfg.duration_s, wall=wall)
         if "deadlocks_detected" in counters:   # the traffic desk's figures, as the runner's
             kpis = replace(kpis, deadlocks_resolved=counters["deadlocks_resolved"],
-                           yields=counters.get("yields", 0), extra={
-                "deadlocks_detected": float(counters["deadlocks_detected"]),
-                "evacuations": float(counters.get("evacuations", 0)),
-                "parking_abandoned": float(counters.get("parking_abandoned", 0)),
-                "ways_blocked": float(counters.get("ways_blocked", 0)),
-                "zone_leases": float(counters["zone_leases"])})
+                           yields=counters.get("yields", 0), extra=traffic_extra(counters))
         self.kpis = kpis
         self.digest = self.ledger.digest(kpis)
         self._put(kpis_key(self.site.name), json.dumps(kpis.as_dict()).encode())
