@@ -218,7 +218,9 @@ class PeopleSpec(_Model):
     time drawn uniformly from ``pause_s``, then takes a walkway from that end.
 
     A person stops while an AGV is within ``yield_gap_m`` ahead (edge to edge),
-    and turns back after waiting ``patience_s``.
+    and turns back after waiting ``patience_s``; one who turned back twice without
+    a step between (an AGV each way) walks past an AGV that stands beside the way
+    with ``squeeze_gap_m`` to spare (edge to edge, across the way).
     """
 
     count: int = Field(default=0, ge=0, le=1000)
@@ -228,6 +230,7 @@ class PeopleSpec(_Model):
     radius_m: PositiveFloat = 0.3
     yield_gap_m: NonNegativeFloat = 0.5
     patience_s: PositiveFloat = 10.0
+    squeeze_gap_m: NonNegativeFloat = 0.2
 
 
 class NamedArea(_Model):
@@ -246,7 +249,9 @@ class PalletSpec(_Model):
     inside one of ``areas`` on free cells, at least ``station_clearance_m``
     from every station, ``min_agv_distance_m`` from every AGV's edge,
     ``min_person_distance_m`` from every person and ``walkway_clearance_m``
-    from every walkway. At most ``max_count`` exist at once.
+    from every walkway. At most ``max_count`` exist at once. With ``passage_m``
+    above 0 a pallet cuts no station and no AGV off from another: where a vehicle
+    that wide could drive between two of them, it still can (0: no such rule).
     """
 
     rate_per_h: NonNegativeFloat = 0.0
@@ -258,6 +263,7 @@ class PalletSpec(_Model):
     min_agv_distance_m: NonNegativeFloat = 5.0
     min_person_distance_m: NonNegativeFloat = 1.0
     walkway_clearance_m: NonNegativeFloat = 0.5
+    passage_m: NonNegativeFloat = 0.0
 
     @model_validator(mode="after")
     def _areas_if_pallets(self) -> Self:

@@ -4,9 +4,13 @@ Appearances are a Poisson process; each pallet lives for an exponentially
 distributed time. A new pallet is an axis-aligned rectangle of the given size
 (turned a quarter turn half of the time) placed uniformly inside one of the
 areas (chosen in proportion to area) so that it covers only free cells, stays
-clear of stations, walkways, AGVs, people and other pallets. A placement that
-fails a bounded number of tries is skipped (counted in ``skipped``). Pallets
-are never in the AGVs' map. Units: m, s.
+clear of stations, walkways, AGVs, people and other pallets, and, with a
+``passage_m`` above 0, cuts no station and no AGV off from another: wherever a
+vehicle ``passage_m`` wide could drive between two of them before, it still
+can (a pallet across an aisle with a way round, or beside a wide enough gap, is
+allowed; one across a dead end is not). A placement that fails a bounded
+number of tries is skipped (counted in ``skipped``). Pallets are never in the
+AGVs' map. Units: m, s.
 """
 
 from __future__ import annotations
@@ -18,8 +22,9 @@ from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
+from scipy import ndimage
 
-from planner.grid import GridMap
+from planner.grid import OCCUPIED, GridMap
 from sim.collisions import rect_gaps
 
 __all__ = ["PalletConfig", "PalletField"]
@@ -28,6 +33,9 @@ FloatArray = npt.NDArray[np.float64]
 
 _TRIES = 30
 _OUTLINE_SPACING_M = 0.2
+# how far a station or an AGV may stand from the passable space and still count as on it
+# (a station at the end of its bay, an AGV against a wall): m
+_ACCESS_M = 2.0
 
 
 @dataclass(frozen=True)
@@ -44,6 +52,7 @@ class PalletConfig:
     min_person_distance_m: float = 1.0
     walkway_clearance_m: float = 0.5
     pallet_gap_m: float = 0.5
+    passage_m: float = 0.0
 
 
 class PalletField:
@@ -170,7 +179,44 @@ class PalletField:
                     and rect[1] - cfg.pallet_gap_m < other[3]
                     and other[1] < rect[3] + cfg.pallet_gap_m):
                 return False
-        return self._on_free_cells(rect)
+        return self._on_free_cells(rect) and self._leaves_passage(rect, agv_xy)
+
+    def _leaves_passage(self, rect: FloatArray, agv_xy: FloatArray) -> bool:
+        """Whether every two stations or AGVs a vehicle ``passage_m`` wide could drive
+        between with the pallets there now, it still can with ``rect`` added.
+
+        Passable: cells whose clearance (from walls and pallets) is at least half the
+        passage; each station and AGV stands for its nearest passable cell within
+        ``_ACCESS_M`` (none: it does not count). 4-connected, so no way squeezes
+        between two diagonal cells."""
+        if self.config.passage_m <= 0:
+            return True
+        half = self.config.passage_m / 2
+        keys = np.vstack([self.stations_xy, np.asarray(agv_xy, dtype=np.float64).reshape(-1, 2)])
+        before = self._passable(self.rects, half)
+        after = self._passable(np.vstack([self.rects, rect[None, :]]), half)
+        lab_before = _access_labels(before, keys, self.grid)
+        lab_after = _access_labels(after, keys, self.grid)
+        joined: dict[int, int] = {}
+        for b, a in zip(lab_before.tolist(), lab_after.tolist(), strict=True):
+            if b == 0:
+                continue                   # not on the passable space before: nothing to cut
+            if a == 0 or joined.setdefault(b, a) != a:
+                return False               # cut off, or split from the others it was with
+        return True
+
+    def _passable(self, rects: FloatArray, half: float) -> npt.NDArray[np.bool_]:
+        """Free cells at least ``half`` m from walls and from every rectangle of ``rects``."""
+        g = self.grid
+        cells = g.cells.copy()
+        for x0, y0, x1, y1 in rects:
+            cx0, cy0 = g.world_to_cell(float(x0), float(y0))
+            cx1, cy1 = g.world_to_cell(float(x1), float(y1))
+            xa, xb = sorted((cx0, cx1))
+            ya, yb = sorted((cy0, cy1))
+            cells[max(ya, 0):yb + 1, max(xa, 0):xb + 1] = OCCUPIED
+        out: npt.NDArray[np.bool_] = g.with_cells(cells).clearance >= half
+        return out
 
     def _on_free_cells(self, rect: FloatArray) -> bool:
         """Whether every cell the rectangle overlaps is free (sampled at a quarter cell)."""
@@ -184,6 +230,23 @@ class PalletField:
                 if not g.is_free(cx, cy):
                     return False
         return True
+
+
+def _access_labels(passable: npt.NDArray[np.bool_], xy: FloatArray,
+                   grid: GridMap) -> npt.NDArray[np.int64]:
+    """Per point, the label of the 4-connected passable region of its nearest passable
+    cell within ``_ACCESS_M``; 0 where there is none."""
+    labels, count = ndimage.label(passable)
+    if count == 0:
+        return np.zeros(len(xy), dtype=np.int64)
+    dist, (iy, ix) = ndimage.distance_transform_edt(~passable, return_indices=True)
+    out = np.zeros(len(xy), dtype=np.int64)
+    for k, (x, y) in enumerate(xy.tolist()):
+        cx, cy = grid.world_to_cell(x, y)
+        if not grid.in_bounds(cx, cy) or dist[cy, cx] * grid.resolution > _ACCESS_M:
+            continue
+        out[k] = labels[iy[cy, cx], ix[cy, cx]]
+    return out
 
 
 def _sample_lines(lines: Sequence[FloatArray], spacing: float) -> FloatArray:

@@ -6,7 +6,10 @@ directed routes (a walkway forwards or backwards) joined at their end points
 its end at their own speed, pauses there, then takes a route leaving that
 node, chosen uniformly (turning back is one of the choices). A person stops
 while an AGV's footprint is within the yield gap ahead of them, and after
-waiting ``patience_s`` turns back along the route. Each person draws from a
+waiting ``patience_s`` turns back along the route. One who has turned back
+twice without a step between (an AGV each way, both waiting for them) walks
+past an AGV that stands beside the way with ``squeeze_gap_m`` to spare, as
+people do: only one across the way stops them then. Each person draws from a
 child stream of their own, so adding a person does not change the others'
 choices. Units: m, s, m/s.
 """
@@ -33,8 +36,9 @@ JOIN_TOLERANCE_M = 0.3
 @dataclass(frozen=True)
 class CrowdConfig:
     """How people walk: count, speed (mean and spread, m/s), pause range (s), radius (m),
-    the gap (m, edge to edge) at which an AGV ahead stops them, and the wait (s) after
-    which they turn back."""
+    the gap (m, edge to edge) at which an AGV ahead stops them, the wait (s) after
+    which they turn back, and the room (m, edge to edge, across the way) with which one
+    blocked both ways walks past an AGV beside the way."""
 
     count: int = 0
     speed_mps: float = 1.2
@@ -43,6 +47,7 @@ class CrowdConfig:
     radius_m: float = 0.3
     yield_gap_m: float = 0.5
     patience_s: float = 10.0
+    squeeze_gap_m: float = 0.2
 
 
 @dataclass(frozen=True, eq=False)
@@ -131,8 +136,12 @@ def _ints(xs: list[int]) -> IntArray:
 @numba.njit(cache=True)
 def _walk(pause: FloatArray, wait: FloatArray, s: FloatArray, speed: FloatArray,
           seg: IntArray, seg_u: FloatArray, xy: FloatArray, r: float, agv_xy: FloatArray,
-          agv_r: FloatArray, gap: float, dt: float) -> npt.NDArray[np.bool_]:
-    """One step of everyone's pausing, yielding and walking, in place; returns who walked."""
+          agv_r: FloatArray, gap: float, dt: float, turned: npt.NDArray[np.bool_],
+          squeeze: npt.NDArray[np.bool_], squeeze_gap: float) -> npt.NDArray[np.bool_]:
+    """One step of everyone's pausing, yielding and walking, in place; returns who walked.
+    A walking step clears ``turned``, and ``squeeze`` once no AGV is within the yield gap
+    ahead; one with ``squeeze`` is stopped only by an AGV ahead less than ``squeeze_gap``
+    (edge to edge) off the line of their way."""
     n = xy.shape[0]
     walking = np.zeros(n, dtype=np.bool_)
     for i in range(n):
@@ -142,18 +151,24 @@ def _walk(pause: FloatArray, wait: FloatArray, s: FloatArray, speed: FloatArray,
             continue
         ux = seg_u[seg[i], 0]
         uy = seg_u[seg[i], 1]
-        blocked = False
+        blocked = False       # by an AGV ahead (within the yield gap)
+        across = False        # by one of them less than the squeeze gap off the way's line
         for j in range(agv_xy.shape[0]):
             dx = agv_xy[j, 0] - xy[i, 0]
             dy = agv_xy[j, 1] - xy[i, 1]
             # only an AGV ahead stops a person: one behind is left to avoid them
             if dx * ux + dy * uy > 0.0 and math.sqrt(dx * dx + dy * dy) - r - agv_r[j] < gap:
                 blocked = True
-                break
-        if blocked:
+                if abs(dx * uy - dy * ux) - r - agv_r[j] < squeeze_gap:
+                    across = True
+                    break
+        if across or (blocked and not squeeze[i]):
             wait[i] += dt
         else:
             wait[i] = 0.0
+            turned[i] = False
+            if not blocked:
+                squeeze[i] = False      # past them: the usual rule again
             s[i] += speed[i] * dt
             walking[i] = True
     return walking
@@ -201,6 +216,8 @@ class Crowd:
         self.pause = np.zeros(n)
         self.wait = np.zeros(n)
         self.speed = np.zeros(n)
+        self.turned = np.zeros(n, dtype=np.bool_)     # turned back, no step since
+        self.squeeze = np.zeros(n, dtype=np.bool_)    # turned back twice: squeezes past
         keep = np.zeros((0, 2)) if keep_clear_xy is None else np.asarray(keep_clear_xy)
         for k, rng in enumerate(self._rngs):
             self.speed[k] = max(0.3, rng.normal(config.speed_mps, config.speed_sd_mps))
@@ -228,7 +245,8 @@ class Crowd:
         if not len(self.ids):
             return
         walking = _walk(self.pause, self.wait, self.s, self.speed, self.seg, net.seg_u,
-                        self.xy, cfg.radius_m, agv_xy, agv_r, cfg.yield_gap_m, dt)
+                        self.xy, cfg.radius_m, agv_xy, agv_r, cfg.yield_gap_m, dt,
+                        self.turned, self.squeeze, cfg.squeeze_gap_m)
         if self.wait.max() > cfg.patience_s:
             for k in np.flatnonzero(self.wait > cfg.patience_s).tolist():
                 self._turn_back(k)
@@ -244,6 +262,10 @@ class Crowd:
         self.s[k] = self.net.seg_len[seg] - self.s[k]
         self.seg[k], self.route[k] = rev, self.net.seg_route[rev]
         self.wait[k] = 0.0
+        # blocked this way too, having turned from the other: walled in by two AGVs that
+        # each wait for the person to go (a standoff for the rest of the shift otherwise)
+        self.squeeze[k] = self.turned[k]
+        self.turned[k] = True
 
     def _advance(self, k: int) -> None:
         """Carry person k past the end of their segment: into the next one, or to the end
@@ -262,6 +284,7 @@ class Crowd:
             nxt = options[int(rng.integers(len(options)))]
             # wait at the node: the start of the next route is the end of this one
             self.route[k], self.seg[k], self.s[k] = nxt, net.first[nxt], 0.0
+            self.turned[k] = self.squeeze[k] = False
             break
 
     def _update_positions(self, walking: npt.NDArray[np.bool_]) -> None:

@@ -184,7 +184,8 @@ class World:
         self.crowd = Crowd(self._network, CrowdConfig(
             count=p.count, speed_mps=p.speed_mps,
             speed_sd_mps=p.speed_sd_mps, pause_s=p.pause_s, radius_m=p.radius_m,
-            yield_gap_m=p.yield_gap_m, patience_s=p.patience_s), streams["people"],
+            yield_gap_m=p.yield_gap_m, patience_s=p.patience_s,
+            squeeze_gap_m=p.squeeze_gap_m), streams["people"],
             keep_clear_xy=start[:, :2], keep_clear_m=float(self.radius.max(initial=0.0))
             + p.radius_m + 0.5)
         pl = spec.pallets
@@ -193,7 +194,8 @@ class World:
             areas=tuple(a.rect for a in pl.areas), max_count=pl.max_count,
             station_clearance_m=pl.station_clearance_m, min_agv_distance_m=pl.min_agv_distance_m,
             min_person_distance_m=pl.min_person_distance_m,
-            walkway_clearance_m=pl.walkway_clearance_m), self.site.grid, self._station_xy,
+            walkway_clearance_m=pl.walkway_clearance_m, passage_m=pl.passage_m),
+            self.site.grid, self._station_xy,
             self.site.walkway_lines(), streams["pallets"])
         self.plan = ProductionPlan(spec.production, spec.demand_scale, streams["production"])
         self.monitor = CollisionMonitor(self.agv_ids, self.radius)

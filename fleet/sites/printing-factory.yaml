@@ -180,6 +180,9 @@ people:
 # a station (so no bay mouth is blocked), 0.5 m of a walkway or 5 m of an AGV
 # (it appears beyond the sensor's range, as if it had been there all along).
 # One-lane lanes are not among the areas: a pallet there would close them.
+# Nor does a pallet cut a station or an AGV off (passage_m): it may close a main
+# aisle that has a way round, but in the dead-end west part of the north aisle
+# (RS1) it leaves at least 1.6 m (the one-lane lanes' width) beside it.
 pallets:
   rate_per_h: 4
   mean_lifetime_s: 600
@@ -189,6 +192,7 @@ pallets:
   min_agv_distance_m: 5.0
   min_person_distance_m: 1.0
   walkway_clearance_m: 0.5
+  passage_m: 1.6
   areas:
     - {name: south-aisle, rect: [23.0, 9.0, 69.0, 12.0]}
     - {name: central-aisle, rect: [23.0, 21.0, 69.0, 24.0]}

@@ -8,10 +8,12 @@ import math
 import numpy as np
 import pytest
 
-from fleet.site import Site
+from fleet.site import Site, site_from_data
 from planner.grid import FREE
 from planner.maps import load_map
 from sim.collisions import ContactKind
+from sim.pallets import PalletConfig, PalletField
+from sim.people import Crowd, CrowdConfig, WalkwayNetwork
 from sim.production import ProductionPlan
 from sim.sensor import SensedKind
 from sim.world import World, WorldConfig
@@ -243,6 +245,32 @@ def test_a_person_stops_for_an_agv_on_the_walkway_and_turns_back() -> None:
     assert gaps[-1] > 1.0 or max(gaps[-600:]) > 1.0
 
 
+def test_a_person_between_two_waiting_agvs_walks_past_the_one_beside_the_way() -> None:
+    # a straight walkway along y = 0; the person at x = 5 walking east; an AGV across the
+    # way 0.2 m behind-west (x 4) and one beside it ahead-east, 0.25 m off the line of the
+    # way (edge to edge): each stops the person, who would stand between them for ever
+    net = WalkwayNetwork.build([np.array([[0.0, 0.0], [10.0, 0.0]])])
+    crowd = Crowd(net, CrowdConfig(count=1, pause_s=(1.0, 1.0), patience_s=2.0),
+                  np.random.SeedSequence(0))
+    east = int(np.flatnonzero(net.seg_u[:, 0] > 0)[0])
+    crowd.seg[0], crowd.route[0], crowd.s[0] = east, net.seg_route[east], 5.0
+    agv_xy, agv_r = np.array([[5.6, 1.05], [4.0, 0.0]]), np.array([0.5, 0.5])
+    xs, gaps = [], []
+    for _ in range(300):                       # 30 s
+        crowd.step(0.1, agv_xy, agv_r)
+        xs.append(float(crowd.xy[0, 0]))
+        gaps.append(float(np.min(np.hypot(*(agv_xy - crowd.xy[0]).T) - agv_r)) - 0.3)
+    assert max(xs) > 7.0                        # walked past the AGV beside the way
+    assert min(gaps) >= 0.2 - 1e-9              # with the squeeze gap to spare, no less
+    # without the squeeze (no room to spare is enough) the person stands between them
+    strict = Crowd(net, CrowdConfig(count=1, pause_s=(1.0, 1.0), patience_s=2.0,
+                                    squeeze_gap_m=2.0), np.random.SeedSequence(0))
+    strict.seg[0], strict.route[0], strict.s[0] = east, net.seg_route[east], 5.0
+    for _ in range(300):
+        strict.step(0.1, agv_xy, agv_r)
+        assert 4.0 < float(strict.xy[0, 0]) < 5.6
+
+
 def test_a_pallet_put_down_by_hand_is_sensed_bumped_and_gone_on_time() -> None:
     world = World(room_site(fleet={"agvs": [{"id": "a1", "start": [3.0, 2.0, 0.0]}]}))
     world.reset(seed=0)
@@ -262,3 +290,50 @@ def test_a_pallet_put_down_by_hand_is_sensed_bumped_and_gone_on_time() -> None:
     assert pid not in world.state().pallet_ids
     with pytest.raises(ValueError, match="x0 < x1"):
         world.pallets.place((5.0, 1.0, 4.0, 2.0), until=60.0)
+
+
+def _dead_end_pallets(passage_m: float) -> list[tuple[float, float, float, float]]:
+    """Pallets placed over 2 simulated hours in and around a 3 m wide dead end (walls at
+    x 2.5-2.75 and 5.75-6.0 north of y 5, its station A at the end) with ``passage_m``."""
+    site = site_from_data({
+        "name": "dead-end",
+        "map": {"resolution": 0.25, "size_m": [20.0, 12.0],
+                "obstacles": [[2.5, 5.0, 2.75, 12.0], [5.75, 5.0, 6.0, 12.0]]},
+        "stations": [{"name": "A", "kind": "paper_roll_store", "pose": [4.25, 11.0, 1.5708]},
+                     {"name": "B", "kind": "press_feed", "pose": [15.0, 2.0, 0.0]}],
+        "fleet": {"agvs": [{"id": "v1", "start": [10.0, 3.0, 0.0]}]},
+    }, source="<dead-end>")
+    config = PalletConfig(rate_per_h=600.0, mean_lifetime_s=5.0, max_count=1,
+                          areas=((2.75, 6.0, 5.75, 10.0), (8.0, 5.0, 18.0, 11.0)),
+                          station_clearance_m=0.5, passage_m=passage_m)
+    field_ = PalletField(config, site.grid, np.array([[4.25, 11.0], [15.0, 2.0]]), [],
+                         np.random.SeedSequence(3))
+    seen: dict[str, tuple[float, float, float, float]] = {}
+    for k in range(7200):
+        field_.step(float(k), np.array([[10.0, 3.0]]), np.array([0.5]), np.zeros((0, 2)))
+        seen.update(zip(field_.ids, map(tuple, field_.rects.tolist()), strict=True))
+    return list(seen.values())
+
+
+def test_a_pallet_never_cuts_a_station_off_but_may_close_a_way_with_a_way_round() -> None:
+    # the widest gap a pallet in the dead end leaves between itself and a wall (m)
+    def gap(rect: tuple[float, float, float, float]) -> float:
+        return max(rect[0] - 2.75, 5.75 - rect[2])
+
+    cut = [r for r in _dead_end_pallets(0.0) if r[2] < 6.0]
+    assert min(map(gap, cut)) < 1.2          # without the rule pallets close the dead end
+    ruled = _dead_end_pallets(1.6)
+    inside = [r for r in ruled if r[2] < 6.0]
+    outside = [r for r in ruled if r[0] > 6.0]
+    assert inside and outside
+    # a cell of rounding: the rule counts every cell the pallet touches as blocked
+    assert min(map(gap, inside)) >= 1.6 - 0.25
+    # in the open the rule takes nothing away: pallets lie anywhere in the area
+    assert min(r[0] for r in outside) < 9.0 and max(r[2] for r in outside) > 17.0
+
+
+def test_the_passage_rule_needs_a_width_of_zero_or_more() -> None:
+    data = bundled_data()
+    data["pallets"]["passage_m"] = -1.0
+    with pytest.raises(ValueError, match=r"pallets\.passage_m"):
+        bundled_variant(data)
