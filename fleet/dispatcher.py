@@ -98,7 +98,8 @@ class DispatcherConfig:
     round_period_s: least time between two dispatch rounds; a round runs only
         when something changed (a job queued, an AGV freed).
     lookahead_s: jobs released up to this far ahead are assigned already.
-    park_after_s: an idle AGV goes to a free parking spot after this long.
+    park_after_s: an idle AGV goes to a free parking spot after this long (one that
+        needs a charge too, while every charger is taken; it is sent on from there).
     stuck_after_s: an AGV with a job and no progress (moved less than
         ``progress_m``, no job transition) for this long is flagged; an AGV on its
         way to a parking spot with no progress for this long has its order cancelled
@@ -486,7 +487,9 @@ class Dispatcher:
                 self._send_order(record, OrderKind.CHARGE, now, station=charger)
                 self._event(now, "charging", f"{record.id} to {charger.name} at "
                             f"{self.energy.percent(record.energy_wh):.0f} %", agv_id=record.id)
-            return
+                return
+            # every charger taken: wait on a parking spot, not where the last drop-off left
+            # it (in front of a dock, an AGV waiting there walled two others in for 15 min)
         if now - record.idle_since < self.config.park_after_s or self._at_parking(record):
             return
         if record.given_up:

@@ -16,6 +16,7 @@ import pytest
 
 from fleet.dispatcher import Dispatcher, DispatcherConfig
 from fleet.errors import JobRejected, RejectCode
+from fleet.fleet_view import AgvMode
 from fleet.jobs import JobSpec, JobState, Load
 from fleet.site import Site, site_from_data
 from fleet.store import JobStore
@@ -179,6 +180,29 @@ def test_a_low_battery_sends_the_agv_to_the_charger(tmp_path: Path) -> None:
         before = float(runner.battery.energy_wh[0])
         _run_until(runner, lambda: False, runner.last.t + 60.0)
         assert float(runner.battery.energy_wh[0]) > before     # it charges
+    finally:
+        runner.close()
+
+
+def test_a_low_battery_waits_on_a_parking_spot_while_every_charger_is_taken(
+        tmp_path: Path) -> None:
+    # one charger, two AGVs that both need it: the one without stands on a parking spot
+    # (not where it happened to be, perhaps in front of a dock), and charges after
+    site = _site(battery={"initial_soc": 0.25, "capacity_wh": 4800})
+    runner = FleetRunner(site, RunConfig(agvs=2, hours=1.0, store_path=tmp_path / "j.db"))
+    try:
+        runner.start()
+        ctls = runner.controllers
+
+        def charging() -> list[str]:
+            return [a for a, c in ctls.items() if c.charging]
+
+        _run_until(runner, lambda: bool(charging()) and len(_parked_at(
+            runner, ((4.0, 8.0), (6.0, 8.0)))) == 1, 180.0)
+        assert len(charging()) == 1
+        waiting = next(a for a in ctls if a not in charging())
+        assert waiting in _parked_at(runner, ((4.0, 8.0), (6.0, 8.0)))
+        assert runner.dispatcher.agv(waiting).mode is AgvMode.IDLE
     finally:
         runner.close()
 
