@@ -271,17 +271,34 @@ def format_table(cases: list[SimCase]) -> str:
 
 
 def report_goal(cases: list[SimCase], out: TextIO) -> bool:
-    """Print the goal line; whether the goal is met at busy demand."""
+    """Print the goal lines; whether the goal is met.
+
+    The goal (issue 4) is an 8-hour shift of the site in under 10 minutes: >= 60x at
+    20 AGVs at the site's own demand (its production plan, what ``agvfleet sim`` runs),
+    judged on the RTF with telemetry frames built (the lower of the two). The busy-demand
+    run (the plan x AGVs / 4, every AGV driving) is printed beside it as a stress figure,
+    not judged."""
+    def shift_min(rtf: float) -> float:
+        return 8 * 3600 / rtf / 60
+
+    head = f"goal >= {GOAL_RTF:.0f}x real time at {GOAL_AGVS} AGVs"
+    own = [c for c in cases if c.agvs == GOAL_AGVS and c.demand_scale == 1.0]
+    met = False
+    if own:
+        rtf = own[0].rtf
+        met = rtf >= GOAL_RTF
+        print(f"{head} (the site's demand, telemetry frames built): "
+              f"{'met' if met else 'MISSED'} ({rtf:.1f}x, {own[0].rtf_bare:.1f}x without "
+              f"frames; an 8-hour shift in {shift_min(rtf):.1f} min)", file=out)
+    else:
+        print(f"{head}: not measured (no run at the site's demand with {GOAL_AGVS} AGVs)",
+              file=out)
     busy = [c for c in cases if c.agvs == GOAL_AGVS and c.demand_scale > 1.0]
-    if not busy:
-        print(f"goal >= {GOAL_RTF:.0f}x real time at {GOAL_AGVS} AGVs: not measured "
-              f"(no busy run with {GOAL_AGVS} AGVs)", file=out)
-        return False
-    rtf = busy[0].rtf_bare
-    met = rtf >= GOAL_RTF
-    print(f"goal >= {GOAL_RTF:.0f}x real time at {GOAL_AGVS} AGVs (busy demand, no telemetry): "
-          f"{'met' if met else 'MISSED'} ({rtf:.1f}x; an 8-hour shift in "
-          f"{8 * 3600 / rtf / 60:.1f} min)", file=out)
+    if busy:
+        rtf = busy[0].rtf
+        print(f"  stress, not the goal: busy demand ({busy[0].demand_scale:.0f}x the plan) "
+              f"{rtf:.1f}x ({busy[0].rtf_bare:.1f}x without frames; "
+              f"{shift_min(rtf):.1f} min a shift)", file=out)
     return met
 
 

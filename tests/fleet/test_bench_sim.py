@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import io
+
 import pytest
 
-from fleet.bench.sim import PARTS, busy_demand, format_row, measure
+from fleet.bench.sim import PARTS, SimCase, busy_demand, format_row, measure, report_goal
 from fleet.cli import main
 from fleet.site import load_site
 
@@ -32,7 +34,28 @@ def test_the_command_prints_the_table_and_the_goal(capsys: pytest.CaptureFixture
     out = capsys.readouterr().out
     assert status == 0
     assert "RTF" in out and "fusion" in out and "DWA per AGV step" in out
-    assert "goal >= 60x real time at 20 AGVs" in out
+    assert "goal >= 60x real time at 20 AGVs: not measured" in out
+
+
+def _case(agvs: int, demand: float, rtf: float, bare: float) -> SimCase:
+    """A run of 600 simulated s at ``rtf`` (``bare`` without its telemetry frames)."""
+    spent = dict.fromkeys(PARTS, 0.0)
+    spent["telemetry"] = 600.0 / rtf - 600.0 / bare
+    return SimCase(agvs=agvs, demand_scale=demand, sim_s=600.0, wall_s=600.0 / rtf,
+                   spent_s=spent, ticks=6000, driving_share=0.5, dwa_share=0.5,
+                   jobs_completed=1, collisions=0, stuck_events=0)
+
+
+def test_the_goal_is_judged_at_the_sites_demand_with_telemetry_busy_demand_beside_it() -> None:
+    out = io.StringIO()
+    assert report_goal([_case(20, 1.0, 61.0, 70.0), _case(20, 5.0, 30.0, 35.0)], out)
+    text = out.getvalue()
+    assert "the site's demand" in text and "met (61.0x, 70.0x without frames" in text
+    assert "stress, not the goal: busy demand (5x the plan) 30.0x" in text
+    out = io.StringIO()
+    # 65x without frames is not enough: the frames are part of the shift
+    assert not report_goal([_case(20, 1.0, 59.0, 65.0), _case(10, 1.0, 90.0, 99.0)], out)
+    assert "MISSED (59.0x" in out.getvalue()
 
 
 @pytest.mark.parametrize(("argv", "word"), [(["--agvs", "0"], "--agvs"),
