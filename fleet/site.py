@@ -251,7 +251,9 @@ class PalletSpec(_Model):
     ``min_person_distance_m`` from every person and ``walkway_clearance_m``
     from every walkway. At most ``max_count`` exist at once. With ``passage_m``
     above 0 a pallet cuts no station and no AGV off from another: where a vehicle
-    that wide could drive between two of them, it still can (0: no such rule).
+    that wide could drive between two of them, it still can (0: no such rule). A pallet
+    keeps ``zone_clearance_m`` from every traffic zone's bounding box (an AGV leaving a
+    one-lane lane must turn out of its mouth).
     """
 
     rate_per_h: NonNegativeFloat = 0.0
@@ -264,6 +266,7 @@ class PalletSpec(_Model):
     min_person_distance_m: NonNegativeFloat = 1.0
     walkway_clearance_m: NonNegativeFloat = 0.5
     passage_m: NonNegativeFloat = 0.0
+    zone_clearance_m: NonNegativeFloat = 0.0
 
     @model_validator(mode="after")
     def _areas_if_pallets(self) -> Self:

@@ -4,7 +4,9 @@ Appearances are a Poisson process; each pallet lives for an exponentially
 distributed time. A new pallet is an axis-aligned rectangle of the given size
 (turned a quarter turn half of the time) placed uniformly inside one of the
 areas (chosen in proportion to area) so that it covers only free cells, stays
-clear of stations, walkways, AGVs, people and other pallets, and, with a
+clear of stations, traffic zones (``zone_clearance_m`` from each zone's bounding
+box: an AGV leaving a one-lane lane must turn out of its mouth), walkways, AGVs,
+people and other pallets, and, with a
 ``passage_m`` above 0, cuts no station and no AGV off from another: wherever a
 vehicle ``passage_m`` wide could drive between two of them before, it still
 can (a pallet across an aisle with a way round, or beside a wide enough gap, is
@@ -53,6 +55,7 @@ class PalletConfig:
     walkway_clearance_m: float = 0.5
     pallet_gap_m: float = 0.5
     passage_m: float = 0.0
+    zone_clearance_m: float = 0.0
 
 
 class PalletField:
@@ -64,13 +67,17 @@ class PalletField:
     """
 
     def __init__(self, config: PalletConfig, grid: GridMap, stations_xy: FloatArray,
-                 walkways: Sequence[FloatArray], seed: np.random.SeedSequence) -> None:
+                 walkways: Sequence[FloatArray], seed: np.random.SeedSequence, *,
+                 zone_boxes: FloatArray | None = None) -> None:
         if config.rate_per_h > 0 and not config.areas:
             raise ValueError("pallets with a positive rate need at least one area")
         self.config = config
         self.grid = grid
         self.stations_xy = np.asarray(stations_xy, dtype=np.float64).reshape(-1, 2)
         self._walk_pts = _sample_lines(walkways, 0.1)
+        # (K, 4) [x0, y0, x1, y1] m: the traffic zones' bounding boxes
+        self._zone_boxes = (np.zeros((0, 4)) if zone_boxes is None
+                            else np.asarray(zone_boxes, dtype=np.float64).reshape(-1, 4))
         self._rng = np.random.Generator(np.random.PCG64(seed))
         self.ids: list[str] = []
         self.rects = np.zeros((0, 4))
@@ -174,6 +181,9 @@ class PalletField:
                 and clear_of(person_xy, 0.0, cfg.min_person_distance_m)
                 and clear_of(self._walk_pts, 0.0, cfg.walkway_clearance_m)):
             return False
+        if len(self._zone_boxes) and np.any(_box_gaps(rect, self._zone_boxes)
+                                             < cfg.zone_clearance_m):
+            return False
         for other in self.rects:
             if (rect[0] - cfg.pallet_gap_m < other[2] and other[0] < rect[2] + cfg.pallet_gap_m
                     and rect[1] - cfg.pallet_gap_m < other[3]
@@ -230,6 +240,15 @@ class PalletField:
                 if not g.is_free(cx, cy):
                     return False
         return True
+
+
+def _box_gaps(rect: FloatArray, boxes: FloatArray) -> FloatArray:
+    """Edge-to-edge distances (m) from one rectangle to each of (K, 4) boxes (0: touching
+    or overlapping)."""
+    gx = np.maximum(np.maximum(boxes[:, 0] - rect[2], rect[0] - boxes[:, 2]), 0.0)
+    gy = np.maximum(np.maximum(boxes[:, 1] - rect[3], rect[1] - boxes[:, 3]), 0.0)
+    out: FloatArray = np.hypot(gx, gy)
+    return out
 
 
 def _access_labels(passable: npt.NDArray[np.bool_], xy: FloatArray,

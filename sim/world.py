@@ -34,7 +34,7 @@ from typing import NamedTuple
 import numpy as np
 import numpy.typing as npt
 
-from fleet.site import AgvConfig, Site
+from fleet.site import AgvConfig, Site, Zone
 from planner.grid import GridMap
 from sim.collisions import CollisionEvent, CollisionMonitor
 from sim.kinematics import UnicycleLimits, drive
@@ -194,9 +194,10 @@ class World:
             areas=tuple(a.rect for a in pl.areas), max_count=pl.max_count,
             station_clearance_m=pl.station_clearance_m, min_agv_distance_m=pl.min_agv_distance_m,
             min_person_distance_m=pl.min_person_distance_m,
-            walkway_clearance_m=pl.walkway_clearance_m, passage_m=pl.passage_m),
-            self.site.grid, self._station_xy,
-            self.site.walkway_lines(), streams["pallets"])
+            walkway_clearance_m=pl.walkway_clearance_m, passage_m=pl.passage_m,
+            zone_clearance_m=pl.zone_clearance_m),
+            self.site.grid, self._station_xy, self.site.walkway_lines(), streams["pallets"],
+            zone_boxes=_zone_boxes(spec.zones))
         self.plan = ProductionPlan(spec.production, spec.demand_scale, streams["production"])
         self.monitor = CollisionMonitor(self.agv_ids, self.radius)
         self._person_ids = tuple(self.crowd.ids)
@@ -326,6 +327,13 @@ class World:
     def min_person_separation_m(self) -> float:
         """Smallest edge-to-edge gap between an AGV and a person since reset, m."""
         return self.monitor.min_person_gap
+
+
+def _zone_boxes(zones: Sequence[Zone]) -> FloatArray:
+    """(K, 4) [x0, y0, x1, y1] m: each traffic zone's bounding box."""
+    boxes = [np.concatenate([v.min(axis=0), v.max(axis=0)])
+             for v in (z.vertices() for z in zones)]
+    return np.array(boxes, dtype=np.float64).reshape(-1, 4)
 
 
 def _choose_agvs(site: Site, agvs: int | Sequence[str] | None) -> tuple[AgvConfig, ...]:

@@ -182,7 +182,10 @@ people:
 # One-lane lanes are not among the areas: a pallet there would close them.
 # Nor does a pallet cut a station or an AGV off (passage_m): it may close a main
 # aisle that has a way round, but in the dead-end west part of the north aisle
-# (RS1) it leaves at least 1.6 m (the one-lane lanes' width) beside it.
+# (RS1) it leaves at least 1.6 m (the one-lane lanes' width) beside it. It
+# keeps 2 m from the traffic zones (zone_clearance_m): an AGV leaving a lane
+# turns out of its mouth into the aisle, and a pallet 1.5 m in front of
+# lane-P3-P4's mouth held one there for two minutes.
 pallets:
   rate_per_h: 4
   mean_lifetime_s: 600
@@ -193,6 +196,7 @@ pallets:
   min_person_distance_m: 1.0
   walkway_clearance_m: 0.5
   passage_m: 1.6
+  zone_clearance_m: 2.0
   areas:
     - {name: south-aisle, rect: [23.0, 9.0, 69.0, 12.0]}
     - {name: central-aisle, rect: [23.0, 21.0, 69.0, 24.0]}

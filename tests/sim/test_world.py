@@ -124,6 +124,9 @@ def test_pallets_appear_in_their_areas_never_on_stations_nor_in_the_map() -> Non
     stations = np.array([s.pose.xy() for s in site.stations])
     areas = [a.rect for a in site.spec.pallets.areas]
     clearance = site.spec.pallets.station_clearance_m
+    zones = np.array([[*z.vertices().min(axis=0), *z.vertices().max(axis=0)]
+                      for z in site.spec.zones])
+    assert site.spec.pallets.zone_clearance_m > 0 and len(zones)
     seen: set[str] = set()
     for _ in range(3000):
         world.step({})
@@ -136,6 +139,10 @@ def test_pallets_appear_in_their_areas_never_on_stations_nor_in_the_map() -> Non
             gx = np.maximum(np.maximum(x0 - stations[:, 0], stations[:, 0] - x1), 0)
             gy = np.maximum(np.maximum(y0 - stations[:, 1], stations[:, 1] - y1), 0)
             assert np.all(np.hypot(gx, gy) >= clearance)
+            # nor in front of a lane's mouth, nor at a crossing
+            zx = np.maximum(np.maximum(x0 - zones[:, 2], zones[:, 0] - x1), 0)
+            zy = np.maximum(np.maximum(y0 - zones[:, 3], zones[:, 1] - y1), 0)
+            assert np.all(np.hypot(zx, zy) >= site.spec.pallets.zone_clearance_m)
             # the AGVs stand still, so every pallet is as far from them as when it appeared
             ax, ay = st.agv_pose[:, 0], st.agv_pose[:, 1]
             ag = np.hypot(np.maximum(np.maximum(x0 - ax, ax - x1), 0),
