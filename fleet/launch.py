@@ -29,7 +29,8 @@ from pathlib import Path
 from types import TracebackType
 from typing import IO
 
-__all__ = ["AGVFLEET", "LaunchError", "Launched", "Launcher", "free_endpoint"]
+__all__ = ["AGVFLEET", "LaunchError", "Launched", "Launcher", "free_endpoint", "free_port",
+           "popen_in_own_group"]
 
 # Bound between SIGTERM and SIGKILL, s.
 STOP_TIMEOUT_S = 10.0
@@ -44,17 +45,33 @@ class LaunchError(RuntimeError):
     """A process exited early or did not become ready; the message holds its log's tail."""
 
 
-def free_endpoint() -> str:
-    """A TCP endpoint on 127.0.0.1 that nothing listens on now."""
+def free_port() -> int:
+    """A TCP port on 127.0.0.1 that nothing listens on now."""
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
         sock.bind(("127.0.0.1", 0))
         port: int = sock.getsockname()[1]
-    return f"tcp/127.0.0.1:{port}"
+    return port
+
+
+def free_endpoint() -> str:
+    """A TCP endpoint on 127.0.0.1 that nothing listens on now."""
+    return f"tcp/127.0.0.1:{free_port()}"
 
 
 def _die_with_parent() -> None:  # pragma: no cover - runs in the child before exec
     if sys.platform.startswith("linux"):
         ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
+
+
+def popen_in_own_group(argv: Sequence[str], log_file: IO[bytes], *,
+                       env: dict[str, str] | None = None,
+                       cwd: Path | None = None) -> subprocess.Popen[bytes]:
+    """Start ``argv`` in a process group of its own, dying with this process, stdin closed,
+    stdout and stderr to ``log_file``, unbuffered Python output, ``env`` over ours."""
+    return subprocess.Popen(list(argv), cwd=cwd, stdin=subprocess.DEVNULL, stdout=log_file,
+                            stderr=subprocess.STDOUT,
+                            env={**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})},
+                            process_group=0, preexec_fn=_die_with_parent)
 
 
 @dataclass
@@ -105,14 +122,17 @@ class Launched:
             os.killpg(self.popen.pid, signum)
 
     def stop(self, timeout_s: float = STOP_TIMEOUT_S) -> int:
-        """SIGTERM, then SIGKILL after ``timeout_s``; its exit status."""
+        """SIGTERM, then SIGKILL after ``timeout_s``; its exit status. No process of its
+        group outlives this (a child it left is killed)."""
         if self.running:
+            self.signal(signal.SIGCONT)      # a stopped process cannot handle SIGTERM
             self.signal(signal.SIGTERM)
             try:
                 self.popen.wait(timeout_s)
             except subprocess.TimeoutExpired:
                 self.signal(signal.SIGKILL)
                 self.popen.wait(timeout_s)
+        self.signal(signal.SIGKILL)
         self.log_file.close()
         return self.popen.returncode
 
@@ -131,10 +151,7 @@ class Launcher:
         log_path = self.log_dir / f"{name}.log"
         log_file = log_path.open("wb")
         argv = [*AGVFLEET, *args]
-        popen = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=log_file,
-                                 stderr=subprocess.STDOUT,
-                                 env={**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})},
-                                 process_group=0, preexec_fn=_die_with_parent)
+        popen = popen_in_own_group(argv, log_file, env=env)
         launched = Launched(name, argv, log_path, popen, log_file)
         self.processes.append(launched)
         if ready is not None:

@@ -1,24 +1,21 @@
 """Real processes for integration tests: start, wait until ready, stop, and keep their logs.
 
-Every process gets its own process group (so a node's children go with it), dies with the test
-process (PR_SET_PDEATHSIG on Linux), writes stdout and stderr to one log file, and is stopped
-with SIGTERM, then SIGKILL after a bound. All waits are bounded.
+A :class:`ManagedProcess` is a :class:`fleet.launch.Launched` (its own process group, dies
+with the test process, stdout and stderr to one log file, stopped with SIGTERM, then SIGKILL
+after a bound, no child left behind) with what tests need besides: the match a wait found,
+a hard kill, and a failure message with the log. All waits are bounded.
 """
 
 from __future__ import annotations
 
-import contextlib
-import ctypes
-import os
 import re
 import signal
-import socket
-import subprocess
 import sys
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
+
+from fleet.launch import STOP_TIMEOUT_S, Launched, free_port, popen_in_own_group
 
 __all__ = [
     "READY_TIMEOUT_S",
@@ -33,54 +30,19 @@ __all__ = [
 ROOT = Path(__file__).resolve().parents[2]
 # Bound on a process becoming ready, s: interpreter start and imports on a loaded 2-core box.
 READY_TIMEOUT_S = 30.0
-# Bound between SIGTERM and SIGKILL, s.
-STOP_TIMEOUT_S = 10.0
 _POLL_S = 0.02
-_PR_SET_PDEATHSIG = 1
 
 
 class ProcessFailedError(AssertionError):
     """A test process exited or did not log what was awaited; the message holds its log."""
 
 
-def free_port() -> int:
-    """A TCP port on 127.0.0.1 that nothing listens on right now."""
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
-        sock.bind(("127.0.0.1", 0))
-        port: int = sock.getsockname()[1]
-        return port
-
-
-def _die_with_parent() -> None:  # pragma: no cover - runs in the child before exec
-    if sys.platform.startswith("linux"):
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
-
-
-@dataclass
-class ManagedProcess:
+class ManagedProcess(Launched):
     """One started process and its log file."""
-
-    name: str
-    argv: list[str]
-    log_path: Path
-    popen: subprocess.Popen[bytes]
-    _log_file: object = field(repr=False, default=None)
 
     @property
     def pid(self) -> int:
         return self.popen.pid
-
-    @property
-    def running(self) -> bool:
-        return self.popen.poll() is None
-
-    def log_text(self) -> str:
-        """Everything the process wrote so far."""
-        try:
-            return self.log_path.read_text(encoding="utf-8", errors="replace")
-        except FileNotFoundError:
-            return ""
 
     def describe(self, tail_lines: int = 60) -> str:
         """A header and the last lines of the log, for failure messages."""
@@ -111,29 +73,12 @@ class ManagedProcess:
 
     def send(self, signum: int) -> None:
         """Send ``signum`` to the process group (the process and its children)."""
-        with contextlib.suppress(ProcessLookupError):
-            os.killpg(self.pid, signum)
+        self.signal(signum)
 
     def kill(self) -> int:
         """SIGKILL the process group and reap it; returns the exit status."""
-        self.send(signal.SIGKILL)
+        self.signal(signal.SIGKILL)
         return self.popen.wait(STOP_TIMEOUT_S)
-
-    def stop(self, timeout_s: float = STOP_TIMEOUT_S) -> int:
-        """SIGTERM, then SIGKILL if still running after ``timeout_s``; returns the status."""
-        if self.running:
-            self.send(signal.SIGCONT)  # a SIGSTOPped process cannot handle SIGTERM
-            self.send(signal.SIGTERM)
-            try:
-                self.popen.wait(timeout_s)
-            except subprocess.TimeoutExpired:
-                self.kill()
-        # Whatever the leader did, no child of it may outlive the test.
-        self.send(signal.SIGKILL)
-        close = getattr(self._log_file, "close", None)
-        if close is not None:
-            close()
-        return self.popen.returncode
 
 
 class ProcessPool:
@@ -156,16 +101,7 @@ class ProcessPool:
         self.log_dir.mkdir(parents=True, exist_ok=True)
         log_path = self.log_dir / f"{name}-{len(self.processes)}.log"
         log_file = log_path.open("wb")
-        popen = subprocess.Popen(
-            list(argv),
-            cwd=ROOT,
-            stdin=subprocess.DEVNULL,
-            stdout=log_file,
-            stderr=subprocess.STDOUT,
-            env={**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})},
-            process_group=0,
-            preexec_fn=_die_with_parent,
-        )
+        popen = popen_in_own_group(argv, log_file, env=env, cwd=ROOT)
         process = ManagedProcess(name, list(argv), log_path, popen, log_file)
         self.processes.append(process)
         if ready is not None:
