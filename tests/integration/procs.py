@@ -71,10 +71,6 @@ class ManagedProcess(Launched):
                 )
             time.sleep(_POLL_S)
 
-    def send(self, signum: int) -> None:
-        """Send ``signum`` to the process group (the process and its children)."""
-        self.signal(signum)
-
     def kill(self) -> int:
         """SIGKILL the process group and reap it; returns the exit status."""
         self.signal(signal.SIGKILL)

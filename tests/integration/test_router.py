@@ -133,7 +133,7 @@ def test_a_lost_token_is_noticed_within_3_s(
         holder = _start_holder(procs, endpoint)
         watch.wait_alive(TOKEN, timeout_s=PROMPT_S)
         lost_at = time.monotonic()
-        holder.send(signum)
+        holder.signal(signum)
         # A killed process's socket is closed by the kernel at once; a hung one is dropped when
         # the lease it announced (2 s) runs out.
         seen_at = watch.wait_gone(TOKEN, timeout_s=LOSS_BOUND_S)

@@ -134,6 +134,6 @@ def test_a_hung_agent_is_noticed_within_3_s(
     fleet = start_fleet(procs, endpoint, tmp_path, agents=("agv01",), world=False)
     fleet.dispatcher.wait_for_log(r"agv01 is connected", timeout_s=10.0)
     mark = len(fleet.dispatcher.log_text())
-    fleet.agents["agv01"].send(signal.SIGSTOP)
+    fleet.agents["agv01"].signal(signal.SIGSTOP)
     # its lease (2 s) runs out, the router drops its token, the dispatcher calls it lost
     fleet.dispatcher.wait_for_log(_lost_line("agv01"), timeout_s=LOSS_BOUND_S, start=mark)

@@ -75,7 +75,7 @@ def test_up_stops_every_process_on_ctrl_c_and_still_reports(procs: ProcessPool) 
                   "--endpoint", endpoint, "--json", ready=r"\[up\] t = ")
     children = set(_command_lines_naming(endpoint)) - {up.pid}
     assert len(children) == 4                             # router, dispatcher, agent, world
-    up.send(signal.SIGINT)
+    up.signal(signal.SIGINT)
     assert up.popen.wait(120) == 0, up.describe()
     text = up.log_text()
     kpis = json.loads(next(ln for ln in reversed(text.splitlines()) if ln.startswith("{")))

@@ -70,7 +70,7 @@ def test_face_to_face_in_a_one_lane_aisle_over_zenoh_in_real_time(
     assert report.counters["zone_leases"] >= 2, report.counters
     assert all(p.running for p in procs.processes), procs.report()
 
-    world.send(signal.SIGTERM)              # the world writes its KPIs as it stops
+    world.signal(signal.SIGTERM)              # the world writes its KPIs as it stops
     assert world.popen.wait(60) == 0, world.describe()
     kpis = json.loads((tmp_path / "kpis.json").read_text(encoding="utf-8"))
     print(f"face to face: done at {[s.timestamps[JobState.DONE] for s in done.values()]} s, "
