@@ -465,7 +465,7 @@ class FusionPlanner:
         tight = self._clearance(x, y) < dwa.guard_radius + 0.25
         limit = cfg.tight_turn_rad if tight else cfg.turn_in_place_rad
         if (abs(bearing) > limit and abs(v) <= cfg.creep_speed_mps
-                and not threatened(x, y, rows, dwa.predict_time, dwa.robot_radius + 0.5)):
+                and not self._moving_near(x, y, rows)):
             # a DWA scores the heading at the end of its rollouts and, with the yaw rate it
             # has now, may go the long way round; a circle turns on the spot, the short way
             return self._turn_towards(here, vel, bearing, remaining, events,
@@ -484,7 +484,7 @@ class FusionPlanner:
                        workspace=self._dwa_ws)
         if escape is None and res.v == 0.0 and abs(v) <= cfg.creep_speed_mps \
                 and cap > cfg.creep_speed_mps and self._clearance(x, y) < dwa.guard_radius \
-                and not threatened(x, y, rows, dwa.predict_time, dwa.robot_radius + 0.5):
+                and not self._moving_near(x, y, rows):
             escape = self._begin_escape(x, y, target, t, events)
             if escape is not None:
                 bearing = _wrap(math.atan2(escape[1] - y, escape[0] - x) - th)
@@ -496,6 +496,13 @@ class FusionPlanner:
             reason = res.stop_reason or f"DWA towards path node {self._index}"
         return FusionCommand(res.v, res.w, self._decision("tracking", reason, target,
                                                           remaining, events, cap, res))
+
+    def _moving_near(self, x: float, y: float, rows: npt.NDArray[np.float64]) -> bool:
+        """Whether a moving obstacle comes within half a metre of the footprint over the
+        DWA's horizon: no time to turn on the spot (what stands is no threat to a turn)."""
+        dwa = self.config.dwa
+        return threatened(x, y, rows, dwa.predict_time, dwa.robot_radius + 0.5,
+                          self.config.static_speed_mps)
 
     # ---------------------------------------------------------------- escape
     def _begin_escape(self, x: float, y: float, target: tuple[float, float], t: float,

@@ -143,16 +143,23 @@ def first_blocking(x: float, y: float, path: FloatArray, index: int, obstacles: 
 
 @numba.njit(cache=True, error_model="numpy")
 def threatened(x: float, y: float, obstacles: FloatArray, horizon_s: float,
-               reach_m: float) -> bool:
-    """Whether an obstacle, on its present velocity, comes within ``reach_m`` of its own
-    edge of (x, y) over ``horizon_s``."""
+               reach_m: float, still_mps: float) -> bool:
+    """Whether a moving obstacle, on its present velocity, comes within ``reach_m`` of its
+    own edge of (x, y) over ``horizon_s``.
+
+    Obstacles slower than ``still_mps`` do not count: what stands cannot come closer while
+    an AGV turns on the spot (its footprint is a disc), and a person at rest beside an AGV
+    by a wall would otherwise keep it from turning out of the wall's margin for good.
+    """
     for o in range(obstacles.shape[0]):
         rx = obstacles[o, 0] - x
         ry = obstacles[o, 1] - y
         vx = obstacles[o, 2]
         vy = obstacles[o, 3]
         vv = vx * vx + vy * vy
-        t = 0.0 if vv <= 1e-12 else min(max(-(rx * vx + ry * vy) / vv, 0.0), horizon_s)
+        if vv < still_mps * still_mps:
+            continue
+        t = min(max(-(rx * vx + ry * vy) / vv, 0.0), horizon_s)
         if math.hypot(rx + vx * t, ry + vy * t) < obstacles[o, 4] + reach_m:
             return True
     return False

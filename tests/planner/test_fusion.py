@@ -404,3 +404,36 @@ def test_an_agv_at_rest_right_at_its_margin_by_a_wall_drives_on(
     dwa = config.dwa
     # it may dip under its margin by the fraction allowed, never nearer the wall than that
     assert closest >= dwa.robot_radius + (1 - MARGIN_DIP_FRACTION) * dwa.safety_margin - 0.01
+
+
+
+@pytest.mark.parametrize("bearing_deg", [0, 90, 270, 300])
+def test_a_person_at_rest_beside_the_agv_does_not_keep_it_inside_its_margin_by_a_wall(
+        bearing_deg: int) -> None:
+    # 40 AGVs, seed 7, at c5389d8: agv02 came to rest in lane-P3-P4, 0.531 m from its west
+    # wall (inside the 0.55 m margin), two people standing 1.17 m away; backing out of the
+    # margin was vetoed while anyone stood within reach, moving or not, and it stood for
+    # good. Here the same: under the entrance's south-west corner of lane-P1-P2, where the
+    # AGV must back out (see the test above), with a person at rest 1.17 m away.
+    from fleet.site import load_site
+    from planner.kinematics import arc_pose
+
+    grid = load_site("printing-factory").grid
+    base = FusionConfig()
+    config = replace(base, dwa=replace(base.dwa, robot_radius=0.5, max_speed=1.2))
+    fp = FusionPlanner(grid, (30.0, 25.25, None), config=config)
+    pose, vel = (34.624, 23.623, -3.023), (0.0, 0.0)
+    a = math.radians(bearing_deg)
+    person = Obstacles.from_points([[pose[0] + 1.17 * math.cos(a),
+                                     pose[1] + 1.17 * math.sin(a)]], radii=0.3, agility=1.3)
+    events: list[str] = []
+    for k in range(600):
+        cmd = fp.step(pose, vel, person, t=k * 0.1)
+        events += list(cmd.decision.events)
+        vel = (cmd.v, cmd.w)
+        pose = arc_pose(*pose, cmd.v, cmd.w, 0.1)
+        if fp.mode == "arrived":
+            break
+    assert fp.mode == "arrived", (pose, events)
+    assert not any(e.startswith("stuck") for e in events), events
+    assert any(e.startswith("inside the margin by a wall") for e in events), events

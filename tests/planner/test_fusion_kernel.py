@@ -99,9 +99,13 @@ def test_first_blocking_is_the_first_slow_obstacle_on_the_way_ahead() -> None:
 def test_threat_and_nearest_gap() -> None:
     rows = np.array([[5.0, 0.0, -1.0, 0.0, 0.3],    # walks at the AGV, 5 m off
                      [0.0, 4.0, 1.0, 0.0, 0.3]])    # walks past, 4 m to the side
-    assert threatened(0.0, 0.0, rows, 5.0, 0.8)
-    assert not threatened(0.0, 0.0, rows[1:], 5.0, 0.8)
-    assert not threatened(0.0, 0.0, rows[:1], 3.0, 0.8)  # 2 m off at the horizon
+    assert threatened(0.0, 0.0, rows, 5.0, 0.8, 0.1)
+    assert not threatened(0.0, 0.0, rows[1:], 5.0, 0.8, 0.1)
+    assert not threatened(0.0, 0.0, rows[:1], 3.0, 0.8, 0.1)  # 2 m off at the horizon
+    # what stands, or barely moves, is no threat however near; it is once it walks
+    still = np.array([[0.5, 0.0, 0.0, 0.0, 0.3], [0.0, 0.6, 0.05, 0.0, 0.3]])
+    assert not threatened(0.0, 0.0, still, 5.0, 0.8, 0.1)
+    assert threatened(0.0, 0.0, still, 5.0, 0.8, 0.01)
     assert nearest_gap(0.0, 0.0, rows) == pytest.approx(3.7)
     assert nearest_gap(0.0, 0.0, rows[:0]) == math.inf
 
