@@ -80,7 +80,8 @@ __all__ = [
 
 REFUGE_ACTION = "goToRefuge"
 """The instant action with which the dispatcher breaks a deadlock (parameter ``awayFrom``:
-the other AGVs of the cycle, comma-separated)."""
+the other AGVs of the cycle, comma-separated), or takes an AGV that finds no route out of
+where it stands (``awayFrom``: the AGVs waiting for it, maybe none)."""
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -105,6 +106,10 @@ class TrafficConfig:
     clear_after_s: float = 2.0     # a conflict ends this long after its geometry has gone
     ring_m: float = 1.5            # a pathless AGV is blocked by those this close (gap)
     evacuation_s: float = 20.0     # a deadlock's refuge is kept this long, whatever else
+    # no refuge this close to a walkway's end, where people stop: they wait there for an
+    # AGV in their way, and the AGV, its way out full of people, walls itself in (20 AGVs,
+    # seed 4: one stood four hours in a press operators' niche off lane-P1-P2)
+    people_stop_m: float = 1.5
 
     def __post_init__(self) -> None:
         if not 0.0 < self.lookahead_m <= self.route_m:
@@ -131,22 +136,30 @@ class TrafficMap:
     plan_grid: GridMap
     width: FloatArray
     zones: tuple[ZoneGeometry, ...]
+    people_stops: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))
 
     @classmethod
     def build(cls, static_grid: GridMap, plan_grid: GridMap,
-              zones: Sequence[ZoneGeometry] = (), *, window_m: float = 1.0) -> TrafficMap:
-        """Half-widths from the static map's clearance, maximised over ``window_m`` around."""
+              zones: Sequence[ZoneGeometry] = (), *, window_m: float = 1.0,
+              people_stops: npt.ArrayLike = ()) -> TrafficMap:
+        """Half-widths from the static map's clearance, maximised over ``window_m`` around;
+        ``people_stops`` (M, 2) m are where people stop (no refuge near them)."""
         size = max(1, round(2 * window_m / static_grid.resolution) | 1)
         width = ndimage.maximum_filter(np.asarray(static_grid.clearance), size=size,
                                        mode="constant", cval=0.0)
         width.setflags(write=False)
-        return cls(plan_grid, width, tuple(zones))
+        stops = np.array(people_stops, dtype=np.float64).reshape(-1, 2)
+        stops.setflags(write=False)
+        return cls(plan_grid, width, tuple(zones), stops)
 
     @classmethod
     def of_site(cls, site: Site, plan_grid: GridMap) -> TrafficMap:
         """The traffic map of ``site`` for AGVs that plan on ``plan_grid`` (the known map's
-        inflated grid), with the site's zones in site order."""
-        return cls.build(site.grid, plan_grid, [ZoneGeometry.of(z) for z in site.spec.zones])
+        inflated grid), with the site's zones in site order and its walkways' ends (where
+        people pause) as the people's stops."""
+        ends = [line[i] for line in site.walkway_lines() for i in (0, -1)]
+        return cls.build(site.grid, plan_grid, [ZoneGeometry.of(z) for z in site.spec.zones],
+                         people_stops=np.unique(np.array(ends).reshape(-1, 2), axis=0))
 
     def half_width_at(self, x: float, y: float) -> float:
         """The corridor half-width (m) around a point; 0 off the map."""
@@ -414,14 +427,14 @@ class TrafficAgent:
         return self._mode
 
     def evacuate(self, t: float, away_from: Mapping[str, Intent]) -> bool:
-        """Go to a refuge clear of ``away_from``'s paths (the dispatcher breaks a deadlock);
-        False if none is within reach."""
+        """Go to a refuge clear of ``away_from``'s paths (the dispatcher breaks a deadlock,
+        or moves an AGV that finds no route); False if none is within reach."""
         me = self.intent(t)
         goal = self._refuge_from(me, list(away_from.values()))
         if goal is None:
             return False
-        self._start(t, "refuge", "breaking a deadlock with " + ", ".join(sorted(away_from)),
-                    goal)
+        self._start(t, "refuge", "sent to a refuge clear of " + ", ".join(sorted(away_from))
+                    if away_from else "sent to a refuge", goal)
         self._evacuating_until = t + self.config.evacuation_s
         return True
 
@@ -672,8 +685,9 @@ class TrafficAgent:
 
     def _refuge_from(self, me: Intent, away: list[Intent]) -> tuple[float, float] | None:
         """The nearest reachable free point (by path length, within ``refuge_radius_m``)
-        clear of every ``away`` AGV's route and position and outside zones; a point in a
-        passage too narrow for others to pass counts ``narrow_penalty_m`` farther."""
+        clear of every ``away`` AGV's route and position, outside zones and at least
+        ``people_stop_m`` from where people stop; a point in a passage too narrow for others
+        to pass counts ``narrow_penalty_m`` farther."""
         grid = self.tmap.plan_grid
         res = grid.resolution
         start = grid.world_to_cell(me.x, me.y)
@@ -702,6 +716,8 @@ class TrafficAgent:
         for peer in away:
             pts = peer.route if len(peer.route) >= 2 else np.array([[peer.x, peer.y]])
             keep &= far_from_polyline(px, py, pts, room + peer.radius)
+        for sx, sy in self.tmap.people_stops:
+            keep &= np.hypot(px - sx, py - sy) >= self.config.people_stop_m
         for zone in self.tmap.zones:
             box = (keep & (px >= zone.lo[0] - me.radius) & (px <= zone.hi[0] + me.radius)
                    & (py >= zone.lo[1] - me.radius) & (py <= zone.hi[1] + me.radius))

@@ -7,6 +7,7 @@ of the face-to-face site (both AGVs idle: no conflict would keep either aside).
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 from sim.runner import FleetRunner, RunConfig
@@ -35,6 +36,41 @@ def test_an_evacuated_agv_keeps_to_its_refuge_for_evacuation_s(tmp_path: Path) -
         # then the usual rules decide again: nobody needs it out of the way
         assert after and after[-1] == "go"
         assert agent.waits_for == ()
+        assert runner.world.collisions == []
+    finally:
+        runner.close()
+
+
+def test_no_refuge_is_chosen_where_people_stop(tmp_path: Path) -> None:
+    # 20 AGVs, seed 4, at c5389d8: an AGV stood four hours in a press operators' niche,
+    # where a walkway ends; people walking there stopped for it, and it found no way out
+    # past them. Here AGV a stands on a walkway's end and is sent to a refuge with nobody
+    # to keep clear of: without the rule the nearest refuge is where it stands.
+    c = 4.0
+    site = sites._site(
+        "operator-stand", (24.0, 8.0),
+        [[7.0, 0.0, 17.0, c - sites.HALF], [7.0, c + sites.HALF, 17.0, 8.0]],
+        [{"id": "a", "start": [3.0, c, 0.0]}, {"id": "b", "start": [22.0, c, 3.14]}],
+        walkways=[{"name": "to-the-stand", "points": [[3.0, 7.5], [3.0, c]]}])
+    runner = FleetRunner(site, RunConfig(agvs=2, hours=1.0, store_path=tmp_path / "jobs.db"))
+    try:
+        runner.start()
+        runner.step()
+        agent = runner.traffic["a"]
+        t0 = runner.last.t
+        assert agent.evacuate(t0, {})
+        goal = agent.controller._detour
+        assert goal is not None
+        stop_m = agent.config.people_stop_m
+        assert math.hypot(goal.x - 3.0, goal.y - c) >= stop_m
+        assert math.hypot(goal.x - 3.0, goal.y - 7.5) >= stop_m
+        # and it drives there
+        for _ in range(2000):                      # bounded; 30 s of site time is less
+            if runner.last.t >= t0 + 30.0:
+                break
+            runner.step()
+        x, y, _ = runner.controllers["a"].pose
+        assert math.hypot(x - goal.x, y - goal.y) < 0.5
         assert runner.world.collisions == []
     finally:
         runner.close()
