@@ -131,7 +131,13 @@ class DispatcherConfig:
         reported ``noRouteError`` for this long gives the job back: its order is
         cancelled, the job queued again (``way_blocked``). A pallet left across the only
         aisle to a reel store makes the store unreachable for as long as it stands; the
-        AGV is free meanwhile for work it can reach. None: never.
+        AGV is free meanwhile for work it can reach. With ``coordination``, an AGV with
+        a job (loaded or not) that has reported no route for this long is also sent to a
+        refuge clear of the AGVs waiting for it (``goToRefuge``; counted as
+        ``no_route_refuges``), again every as long while it lasts: people it stamped into
+        its map may wall it in, standing there waiting for it, and other AGVs may wait
+        for the zone it holds; the refuge's fresh plan takes it out, off their way. None:
+        never.
     blocked_retry_s: after a ``way_blocked``, no job is assigned to pick up at that
         station for this long (the next AGV sent would find the same way blocked).
     """
@@ -217,7 +223,8 @@ class Dispatcher:
         self.now = start_time
         self.counters = {"rounds": 0, "assignments": 0, "reassignments": 0, "stuck_events": 0,
                          "agents_lost": 0, "recoveries": 0, "orders_rejected": 0,
-                         "evacuations": 0, "parking_abandoned": 0, "ways_blocked": 0}
+                         "evacuations": 0, "parking_abandoned": 0, "ways_blocked": 0,
+                         "no_route_refuges": 0}
         # pickup station -> site time (s) until which no job is assigned to pick up there
         self._blocked_until: dict[str, float] = {}
         self._recover_from_store()
@@ -754,6 +761,8 @@ class Dispatcher:
             return
         if record.mode is not AgvMode.JOB or record.pose is None:
             return
+        if self.config.coordination:
+            self._refuge_if_no_route(record, now)
         if self._give_back_blocked(record, now):
             return
         last = record.progress_pose
@@ -773,6 +782,25 @@ class Dispatcher:
             self._event(now, "stuck", f"{record.id} made no progress for "
                         f"{now - record.progress_at:.0f} s on {record.job_id}", level="warn",
                         agv_id=record.id, job_id=record.job_id)
+
+    def _refuge_if_no_route(self, record: AgvRecord, now: float) -> None:
+        """An AGV with a job whose agent has reported no route for ``no_route_after_s`` is
+        sent to a refuge clear of those waiting for it (see
+        :attr:`DispatcherConfig.no_route_after_s`)."""
+        limit, since = self.config.no_route_after_s, record.no_route_since
+        if (limit is None or since is None or now - since < limit
+                or now - record.refuge_sent_at < limit):
+            return
+        record.refuge_sent_at = now
+        graph = self.traffic.waits.graph()
+        waiting = sorted(graph.predecessors(record.id)) if record.id in graph else []
+        self.counters["no_route_refuges"] += 1
+        self._outbox.append(Outgoing(record.id, Subtopic.INSTANT_ACTIONS, self.orders.instant(
+            record.id, "goToRefuge", at=now, parameters={"awayFrom": ",".join(waiting)})))
+        self._event(now, "no_route_refuge", f"{record.id} has found no route for "
+                    f"{now - since:.0f} s: sent to a refuge"
+                    + (f" clear of {', '.join(waiting)}" if waiting else ""), level="warn",
+                    agv_id=record.id, job_id=record.job_id)
 
     def _give_back_blocked(self, record: AgvRecord, now: float) -> bool:
         """An AGV bound for a pickup whose way has stayed blocked for ``no_route_after_s``

@@ -82,6 +82,7 @@ class AgvRecord:
     given_up: dict[str, float] = field(default_factory=dict)  # parking spot -> when
     errors: tuple[str, ...] = field(default_factory=tuple)
     no_route_since: float | None = None    # our order's agent has reported no route since
+    refuge_sent_at: float = -math.inf      # when we last sent it to a refuge for no route
 
     @property
     def id(self) -> str:

@@ -49,6 +49,7 @@ def traffic_extra(counters: Mapping[str, int]) -> dict[str, float]:
     and the world node, so that both runtimes report the same figures."""
     return {"deadlocks_detected": float(counters["deadlocks_detected"]),
             "evacuations": float(counters.get("evacuations", 0)),
+            "no_route_refuges": float(counters.get("no_route_refuges", 0)),
             "parking_abandoned": float(counters.get("parking_abandoned", 0)),
             "ways_blocked": float(counters.get("ways_blocked", 0)),
             "zone_leases": float(counters["zone_leases"])}

@@ -377,6 +377,8 @@ def test_a_pickup_whose_way_stays_blocked_is_given_back_and_done_once_clear(
         assert counters["ways_blocked"] == 1
         events = [e for e in runner.dispatcher.take_events() if e.kind == "way_blocked"]
         assert len(events) == 1 and events[0].agv_id == "v1" and "A" in events[0].text
+        # and, coordination on, it is sent to a refuge (nobody waits for it here)
+        assert counters["no_route_refuges"] == 1
         # the cancel reaches v1: the job is queued again and v1 is free, not stuck with it
         _run_until(runner, lambda: runner.store.get(job.id).state is JobState.QUEUED,
                    t_blocked + 10.0)
