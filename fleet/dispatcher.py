@@ -117,9 +117,11 @@ class DispatcherConfig:
         it together queue up in front of it, where in a dead-end pocket (a reel store at
         the end of a corridor) the one inside cannot get out.
     dropoff_queue: with ``one_per_station``, a round assigns no job whose drop-off
-        station this many AGVs with jobs are bound for already (one at the dock, the
-        rest waiting before it); 0: no limit. Nine AGVs sent to one folder infeed walled
-        each other in, the one at the dock among them.
+        station this many AGVs with jobs are bound for already, to drop off there or to
+        pick up there first (one at the dock, the rest waiting before it); 0: no limit.
+        Nine AGVs sent to one folder infeed walled each other in, the one at the dock
+        among them; two sent to drop off at the finished-goods store while a third picked
+        up there walled that one in.
     occupied_m: a charger or parking spot with another AGV's last reported position
         closer than this is taken, whether or not an order holds it (an AGV that has
         parked keeps its spot after its order ends; sending a second one there leaves it
@@ -431,6 +433,8 @@ class Dispatcher:
                 busy.add(job.dropoff)
             elif job.state in (JobState.ASSIGNED, JobState.TO_PICKUP, JobState.PICKING):
                 busy.add(job.pickup)
+                # it takes the station's dock first: one more in the queue before it
+                bound[job.pickup] = bound.get(job.pickup, 0) + 1
             if job.is_open:
                 bound[job.dropoff] = bound.get(job.dropoff, 0) + 1
         by_station: dict[str, list[Job]] = {}

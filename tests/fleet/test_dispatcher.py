@@ -338,6 +338,33 @@ def test_a_dropoff_station_takes_only_dropoff_queue_agvs_at_once(tmp_path: Path)
         r.close()
 
 
+
+def test_an_agv_bound_to_pick_up_at_a_station_takes_a_place_in_its_dropoff_queue(
+        tmp_path: Path) -> None:
+    # 10 AGVs, seed 5, at 3203226: one AGV picked up at the finished-goods store FG1 while
+    # two more were sent to drop off there (dropoff_queue 2 counted only those); the one
+    # picking was walled in at the dock by the two waiting in front, the last waited 121 s
+    config = RunConfig(agvs=2, hours=1.0, store_path=tmp_path / "jobs.db",
+                       dispatcher=replace(DispatcherConfig(), dropoff_queue=1))
+    r = FleetRunner(_site(), config)
+    r.start()
+    try:
+        r.step()
+        store = r.store
+        picking = r.dispatcher.submit(_job(pickup="B", dropoff="A"), at=r.last.t).job
+        _run_until(r, lambda: store.get(picking.id).state is JobState.TO_PICKUP, 60.0)
+        assert store.get(picking.id).state is JobState.TO_PICKUP
+        dropping = r.dispatcher.submit(_job(pickup="C", dropoff="B"), at=r.last.t).job
+        # the other AGV is free, yet B's one place is taken until the first has left B
+        _run_until(r, lambda: store.get(dropping.id).state is not JobState.QUEUED, 400.0)
+        assert store.get(dropping.id).state is not JobState.QUEUED
+        assert store.get(picking.id).state in (JobState.TO_DROPOFF, JobState.DROPPING,
+                                                JobState.DONE)
+        _run_until(r, lambda: store.get(dropping.id).state is JobState.DONE, 700.0)
+        assert store.get(dropping.id).state is JobState.DONE
+    finally:
+        r.close()
+
 def test_a_bad_dispatcher_config_is_refused_with_the_field_named() -> None:
     with pytest.raises(ValueError, match="dropoff_queue"):
         DispatcherConfig(dropoff_queue=-1)
