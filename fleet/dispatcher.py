@@ -358,9 +358,7 @@ class Dispatcher:
     def _break_deadlocks(self, now: float) -> None:
         for ev in self.traffic.resolve(now):
             self.counters["evacuations"] += 1
-            self._outbox.append(Outgoing(ev.agv_id, Subtopic.INSTANT_ACTIONS, self.orders.instant(
-                ev.agv_id, "goToRefuge", at=now,
-                parameters={"awayFrom": ",".join(ev.away_from)})))
+            self._send_refuge(ev.agv_id, ev.away_from, now)
             self._event(now, "deadlock_resolved", f"deadlock {' '.join(ev.cycle)}: "
                         f"{ev.agv_id} to a refuge", level="warn", agv_id=ev.agv_id)
 
@@ -787,6 +785,11 @@ class Dispatcher:
                         f"{now - record.progress_at:.0f} s on {record.job_id}", level="warn",
                         agv_id=record.id, job_id=record.job_id)
 
+    def _send_refuge(self, agv_id: str, away_from: Sequence[str], now: float) -> None:
+        """A ``goToRefuge`` instant action: leave for a refuge clear of ``away_from``."""
+        self._outbox.append(Outgoing(agv_id, Subtopic.INSTANT_ACTIONS, self.orders.instant(
+            agv_id, "goToRefuge", at=now, parameters={"awayFrom": ",".join(away_from)})))
+
     def _refuge_if_no_route(self, record: AgvRecord, now: float) -> None:
         """An AGV with a job whose agent has reported no route for ``no_route_after_s`` is
         sent to a refuge clear of those waiting for it (see
@@ -799,8 +802,7 @@ class Dispatcher:
         graph = self.traffic.waits.graph()
         waiting = sorted(graph.predecessors(record.id)) if record.id in graph else []
         self.counters["no_route_refuges"] += 1
-        self._outbox.append(Outgoing(record.id, Subtopic.INSTANT_ACTIONS, self.orders.instant(
-            record.id, "goToRefuge", at=now, parameters={"awayFrom": ",".join(waiting)})))
+        self._send_refuge(record.id, waiting, now)
         self._event(now, "no_route_refuge", f"{record.id} has found no route for "
                     f"{now - since:.0f} s: sent to a refuge"
                     + (f" clear of {', '.join(waiting)}" if waiting else ""), level="warn",

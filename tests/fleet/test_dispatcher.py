@@ -313,11 +313,17 @@ def test_a_way_to_a_spot_that_stays_blocked_is_given_up(tmp_path: Path) -> None:
         runner.close()
 
 
-def test_a_dropoff_station_takes_only_dropoff_queue_agvs_at_once(tmp_path: Path) -> None:
+def _queue_of_one(tmp_path: Path) -> FleetRunner:
+    """The yard's two AGVs, started, with a drop-off queue of one AGV per station."""
     config = RunConfig(agvs=2, hours=1.0, store_path=tmp_path / "jobs.db",
                        dispatcher=replace(DispatcherConfig(), dropoff_queue=1))
     r = FleetRunner(_site(), config)
     r.start()
+    return r
+
+
+def test_a_dropoff_station_takes_only_dropoff_queue_agvs_at_once(tmp_path: Path) -> None:
+    r = _queue_of_one(tmp_path)
     try:
         r.step()
         store = r.store
@@ -344,10 +350,7 @@ def test_an_agv_bound_to_pick_up_at_a_station_takes_a_place_in_its_dropoff_queue
     # 10 AGVs, seed 5, at 3203226: one AGV picked up at the finished-goods store FG1 while
     # two more were sent to drop off there (dropoff_queue 2 counted only those); the one
     # picking was walled in at the dock by the two waiting in front, the last waited 121 s
-    config = RunConfig(agvs=2, hours=1.0, store_path=tmp_path / "jobs.db",
-                       dispatcher=replace(DispatcherConfig(), dropoff_queue=1))
-    r = FleetRunner(_site(), config)
-    r.start()
+    r = _queue_of_one(tmp_path)
     try:
         r.step()
         store = r.store

@@ -369,6 +369,15 @@ def test_a_close_target_is_kept_only_while_it_leads_on() -> None:
     assert index_after(35.25, 39.22) == 2
 
 
+def _factory_planner(goal: tuple[float, float]) -> FusionPlanner:
+    """A planner for the bundled fleet's AGV (0.5 m, 1.2 m/s) on the printing factory's map."""
+    from fleet.site import load_site
+
+    base = FusionConfig()
+    config = replace(base, dwa=replace(base.dwa, robot_radius=0.5, max_speed=1.2))
+    return FusionPlanner(load_site("printing-factory").grid, (*goal, None), config=config)
+
+
 @pytest.mark.parametrize(("start", "goal"), [
     ((35.52, 39.27, 0.73), (39.625, 41.375)),     # lane-P1-P2's exit, its north-east corner
     ((35.52, 39.27, 0.81), (43.0, 40.5)),
@@ -381,13 +390,10 @@ def test_an_agv_at_rest_right_at_its_margin_by_a_wall_drives_on(
     # wall, the guarded radius 0.55 m. With no arc allowed under the margin, every forward
     # arc closed in on the corner (each starts along the heading) and the AGV at the lane's
     # exit stood through four recoveries (8 AGVs, seed 4, and 10 AGVs, seed 1, at f2c7900).
-    from fleet.site import load_site
     from planner.kinematics import arc_pose
 
-    grid = load_site("printing-factory").grid
-    base = FusionConfig()
-    config = replace(base, dwa=replace(base.dwa, robot_radius=0.5, max_speed=1.2))
-    fp = FusionPlanner(grid, (*goal, None), config=config)
+    fp = _factory_planner(goal)
+    config = fp.config
     pose, vel = start, (0.0, 0.0)
     closest = math.inf
     events: list[str] = []
@@ -415,13 +421,9 @@ def test_a_person_at_rest_beside_the_agv_does_not_keep_it_inside_its_margin_by_a
     # margin was vetoed while anyone stood within reach, moving or not, and it stood for
     # good. Here the same: under the entrance's south-west corner of lane-P1-P2, where the
     # AGV must back out (see the test above), with a person at rest 1.17 m away.
-    from fleet.site import load_site
     from planner.kinematics import arc_pose
 
-    grid = load_site("printing-factory").grid
-    base = FusionConfig()
-    config = replace(base, dwa=replace(base.dwa, robot_radius=0.5, max_speed=1.2))
-    fp = FusionPlanner(grid, (30.0, 25.25, None), config=config)
+    fp = _factory_planner((30.0, 25.25))
     pose, vel = (34.624, 23.623, -3.023), (0.0, 0.0)
     a = math.radians(bearing_deg)
     person = Obstacles.from_points([[pose[0] + 1.17 * math.cos(a),
