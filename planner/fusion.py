@@ -32,13 +32,15 @@ What it does, in order:
    turning on the spot (the speed cap has slowed the AGV to a creep by then); in
    a tight spot (walls within 0.25 m of the guarded footprint) already one more
    than ``tight_turn_rad`` off, since creeping forward there only closes in.
-   An AGV at rest inside its safety margin by a wall, whose DWA would have it
-   stand (every forward arc starts along the heading and closes in on the
-   wall, and the heading term keeps it facing its target), first backs out of
-   the margin: it turns to the heading nearest its target within
-   ``_ESCAPE_CONE_RAD`` of the way the clearance grows fastest, and drives on
-   to a point ``_ESCAPE_M`` along it until it is a margin clear of the guard
-   radius (or has gone that far, or ``_ESCAPE_S`` have passed).
+   An AGV at rest inside its safety margin by a wall, or within a margin of
+   its guard radius from a sensed obstacle at rest (a pallet), whose DWA would
+   have it stand (every forward arc starts along the heading and closes in on
+   the obstacle, and the heading term keeps it facing its target), first backs
+   out of the margin: it turns to the heading nearest its target within
+   ``_ESCAPE_CONE_RAD`` of the way its room (the smaller of the walls'
+   clearance and the gap to the nearest obstacle at rest) grows fastest, and
+   drives on to a point ``_ESCAPE_M`` along it until it is a margin clear of
+   the guard radius (or has gone that far, or ``_ESCAPE_S`` have passed).
 4. Replans when an obstacle that has stayed (slower than ``static_speed_mps``)
    has blocked the path ahead for ``blocked_after_s``, stamping it into its own
    copy of the map (:class:`~planner.obstacle_memory.ObstacleMemory`, which
@@ -117,15 +119,15 @@ __all__ = [
 _PASS_ANYWAY_M = 0.3
 # a new path that runs into a slow sensed obstacle is planned again round it this often
 _RESTAMPS = 3
-# out of a wall's margin (3. of the module docstring): headings up to this far (rad) from
-# the clearance's steepest rise move away from the wall to first order; the point driven to
-# lies this far (m) along the one chosen, given up after this long (s); the clearance's
-# slope is probed this far (m) either side (the refined field is bilinear in 0.25 m cells)
+# out of a margin (3. of the module docstring): headings up to this far (rad) from the
+# room's steepest rise move away from the wall or obstacle to first order; the point driven
+# to lies this far (m) along the one chosen, given up after this long (s); the room's slope
+# is probed this far (m) either side (the refined field is bilinear in 0.25 m cells)
 _ESCAPE_CONE_RAD = math.radians(75.0)
 _ESCAPE_M = 0.6
 _ESCAPE_S = 15.0
 _ESCAPE_PROBE_M = 0.05
-_ESCAPE_WHAT = "out of a wall's margin"
+_ESCAPE_WHAT = "out of a margin"
 _NO_ROWS = np.zeros((0, 5))
 _NO_ROWS.setflags(write=False)
 _NO_OBSTACLES = Obstacles.none()
@@ -360,7 +362,7 @@ class FusionPlanner:
         self._progress_time = 0.0
         self._phase_start = 0.0
         self._back_from: tuple[float, float] | None = None
-        # out of a wall's margin: the point driven to, from where, since when
+        # out of a margin: the point driven to, from where, since when
         self._escape: tuple[float, float, float, float, float] | None = None
         self._last_plan_try = -math.inf
         self._failed_search: tuple[GridMap, tuple[int, int], tuple[int, int],
@@ -448,7 +450,7 @@ class FusionPlanner:
             return self._brake(here, vel, "failed", self._failed_reason, events)
 
         tx, ty = float(path[self._index, 0]), float(path[self._index, 1])
-        escape = self._escape_point(x, y, t)
+        escape = self._escape_point(x, y, rows, t)
         if escape is not None:
             tx, ty = escape
         target = (tx, ty)
@@ -483,9 +485,9 @@ class FusionPlanner:
                        next_target=nxt, speed_cap=cap, with_candidates=cfg.with_candidates,
                        workspace=self._dwa_ws)
         if escape is None and res.v == 0.0 and abs(v) <= cfg.creep_speed_mps \
-                and cap > cfg.creep_speed_mps and self._clearance(x, y) < dwa.guard_radius \
+                and cap > cfg.creep_speed_mps and self._in_a_margin(x, y, rows) \
                 and not self._moving_near(x, y, rows):
-            escape = self._begin_escape(x, y, target, t, events)
+            escape = self._begin_escape(x, y, target, rows, t, events)
             if escape is not None:
                 bearing = _wrap(math.atan2(escape[1] - y, escape[0] - x) - th)
                 return self._turn_towards(here, vel, bearing, remaining, events,
@@ -505,34 +507,63 @@ class FusionPlanner:
                           self.config.static_speed_mps)
 
     # ---------------------------------------------------------------- escape
-    def _begin_escape(self, x: float, y: float, target: tuple[float, float], t: float,
+    def _standing(self, rows: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+        """The sensed obstacles at rest (slower than ``static_speed_mps``) among ``rows``."""
+        if len(rows) == 0:
+            return rows
+        return rows[np.hypot(rows[:, 2], rows[:, 3]) <= self.config.static_speed_mps]
+
+    def _room(self, x: float, y: float, standing: npt.NDArray[np.float64]) -> float:
+        """The smaller of the walls' clearance and the gap to the nearest standing sensed
+        obstacle's edge at (x, y) (m, both from the centre): what backing out grows."""
+        return min(self._clearance(x, y), nearest_gap(x, y, standing))
+
+    def _in_a_margin(self, x: float, y: float, rows: npt.NDArray[np.float64]) -> bool:
+        """Whether the AGV is inside its safety margin by a wall, or within a margin of its
+        guarded footprint from a standing sensed obstacle. The DWA lets an arc dip a little
+        under a wall's margin (``MARGIN_DIP_FRACTION``), not under a sensed obstacle's: an
+        AGV at rest 0.011 m outside the guard radius of a pallet's corner, its target on
+        the far side of it, scored standing (the gap it keeps) above every arc that closes
+        in by a hair, and stood (40 AGVs, seed 7, at bc85b39)."""
+        dwa = self.config.dwa
+        return (self._clearance(x, y) < dwa.guard_radius
+                or nearest_gap(x, y, self._standing(rows)) < dwa.guard_radius
+                + dwa.safety_margin)
+
+    def _begin_escape(self, x: float, y: float, target: tuple[float, float],
+                      rows: npt.NDArray[np.float64], t: float,
                       events: list[str]) -> tuple[float, float] | None:
-        """Start backing out of a wall's margin (see the module docstring, 3.); the point
-        to drive to, or None where the clearance has no direction to grow in."""
+        """Start backing out of a margin (see the module docstring, 3.); the point to drive
+        to, or None where the room (:meth:`_room`) has no direction to grow in."""
+        standing = self._standing(rows)
         h = _ESCAPE_PROBE_M
-        gx = self._clearance(x + h, y) - self._clearance(x - h, y)
-        gy = self._clearance(x, y + h) - self._clearance(x, y - h)
+        gx = self._room(x + h, y, standing) - self._room(x - h, y, standing)
+        gy = self._room(x, y + h, standing) - self._room(x, y - h, standing)
         if math.hypot(gx, gy) < 1e-6:
             return None
         up = math.atan2(gy, gx)
         off = _wrap(math.atan2(target[1] - y, target[0] - x) - up)
         heading = up + min(max(off, -_ESCAPE_CONE_RAD), _ESCAPE_CONE_RAD)
-        ex, ey = x + _ESCAPE_M * math.cos(heading), y + _ESCAPE_M * math.sin(heading)
-        here = self._clearance(x, y)
-        if self._clearance(ex, ey) <= here:
+        c, s = math.cos(heading), math.sin(heading)
+        here = self._room(x, y, standing)
+        # the first steps must gain room; what lies farther on is the DWA's to avoid
+        if self._room(x + 2.0 * h * c, y + 2.0 * h * s, standing) <= here:
             return None
+        ex, ey = x + _ESCAPE_M * c, y + _ESCAPE_M * s
         self._escape = (ex, ey, x, y, t)
-        events.append(f"inside the margin by a wall ({here:.3f} m): "
+        what = "a wall" if self._clearance(x, y) <= here else "an obstacle at rest"
+        events.append(f"inside the margin by {what} ({here:.3f} m): "
                       f"backing out towards ({ex:.2f}, {ey:.2f})")
         return ex, ey
 
-    def _escape_point(self, x: float, y: float, t: float) -> tuple[float, float] | None:
-        """The point an escape from a wall's margin drives to, or None (none, or over)."""
+    def _escape_point(self, x: float, y: float, rows: npt.NDArray[np.float64],
+                      t: float) -> tuple[float, float] | None:
+        """The point an escape from a margin drives to, or None (none, or over)."""
         if self._escape is None:
             return None
         ex, ey, x0, y0, t0 = self._escape
         dwa = self.config.dwa
-        if (self._clearance(x, y) >= dwa.guard_radius + dwa.safety_margin
+        if (self._room(x, y, self._standing(rows)) >= dwa.guard_radius + dwa.safety_margin
                 or math.hypot(x - x0, y - y0) >= _ESCAPE_M or t - t0 > _ESCAPE_S):
             self._escape = None
             return None

@@ -439,3 +439,47 @@ def test_a_person_at_rest_beside_the_agv_does_not_keep_it_inside_its_margin_by_a
     assert fp.mode == "arrived", (pose, events)
     assert not any(e.startswith("stuck") for e in events), events
     assert any(e.startswith("inside the margin by a wall") for e in events), events
+
+
+def _pallet_outline(x0: float, y0: float, x1: float, y1: float) -> Obstacles:
+    """A pallet at rest as the simulated lidar reports it: 0.1 m discs round its outline."""
+    xs, ys = np.linspace(x0, x1, 8), np.linspace(y0, y1, 6)
+    edge = np.concatenate([np.column_stack([xs, np.full(8, y0)]),
+                           np.column_stack([np.full(6, x1), ys]),
+                           np.column_stack([xs, np.full(8, y1)]),
+                           np.column_stack([np.full(6, x0), ys])])
+    return Obstacles.from_points(np.unique(edge, axis=0), radii=0.1, agility=0.0)
+
+
+@pytest.mark.parametrize("heading", [-0.891, -0.5, 0.0, 0.3])
+def test_an_agv_at_rest_at_the_margin_of_a_pallet_backs_out_and_drives_on(
+        heading: float) -> None:
+    # 40 AGVs, seed 7, at bc85b39: agv20, bound for FG1, came to rest 0.011 m outside the
+    # guarded radius of a pallet's corner, the walls more than a metre away; every arc
+    # towards its target closed in on the corner by a hair, standing kept the gap (the
+    # distance term is normalised over the candidates), and it stood 121 s. The scene as it
+    # was: the pallet's outline as sensed, the AGV's pose, its goal.
+    from planner.kinematics import arc_pose
+
+    fp = _factory_planner((58.0, 7.75))
+    pallet = _pallet_outline(56.479, 11.106, 57.679, 11.906)
+    rows = pallet.packed()
+    pose, vel = (55.8296, 10.9818, heading), (0.0, 0.0)
+    guard = fp.config.dwa.guard_radius
+    assert guard <= float(np.min(np.hypot(rows[:, 0] - pose[0], rows[:, 1] - pose[1])
+                                 - rows[:, 4])) < guard + 0.02
+    events: list[str] = []
+    closest = math.inf
+    for k in range(600):
+        cmd = fp.step(pose, vel, pallet, t=k * 0.1)
+        events += list(cmd.decision.events)
+        vel = (cmd.v, cmd.w)
+        pose = arc_pose(*pose, cmd.v, cmd.w, 0.1)
+        closest = min(closest, float(np.min(np.hypot(rows[:, 0] - pose[0],
+                                                     rows[:, 1] - pose[1]) - rows[:, 4])))
+        if fp.mode == "arrived":
+            break
+    assert fp.mode == "arrived", (pose, events)
+    assert not any(e.startswith("stuck") for e in events), events
+    assert closest > fp.config.dwa.robot_radius   # it never touched the pallet
+
