@@ -128,6 +128,11 @@ _ESCAPE_M = 0.6
 _ESCAPE_S = 15.0
 _ESCAPE_PROBE_M = 0.05
 _ESCAPE_WHAT = "out of a margin"
+# past a person at rest (see _heading_past_people): the angle (rad) beyond square to them,
+# and the heading error (rad) left to the DWA
+_PAST_PEOPLE_RAD = math.radians(6.0)
+_PAST_PEOPLE_TURN_RAD = math.radians(2.0)
+_PAST_PEOPLE_WHAT = "past a person at rest"
 _NO_ROWS = np.zeros((0, 5))
 _NO_ROWS.setflags(write=False)
 _NO_OBSTACLES = Obstacles.none()
@@ -466,6 +471,13 @@ class FusionPlanner:
         bearing = _wrap(math.atan2(ty - y, tx - x) - th)
         tight = self._clearance(x, y) < dwa.guard_radius + 0.25
         limit = cfg.tight_turn_rad if tight else cfg.turn_in_place_rad
+        if cap <= cfg.creep_speed_mps and abs(v) <= cfg.creep_speed_mps and escape is None \
+                and obs.agility is not None and not self._moving_near(x, y, rows):
+            aside = self._heading_past_people(x, y, th, th + bearing, rows, obs.agility,
+                                              limit)
+            if aside is not None and abs(_wrap(aside - th)) > _PAST_PEOPLE_TURN_RAD:
+                return self._turn_towards(here, vel, _wrap(aside - th), remaining, events,
+                                          towards=_PAST_PEOPLE_WHAT)
         if (abs(bearing) > limit and abs(v) <= cfg.creep_speed_mps
                 and not self._moving_near(x, y, rows)):
             # a DWA scores the heading at the end of its rollouts and, with the yaw rate it
@@ -570,6 +582,54 @@ class FusionPlanner:
         return ex, ey
 
     # ---------------------------------------------------------------- people
+    def _holding_people(self, x: float, y: float, heading: float,
+                        rows: npt.NDArray[np.float64],
+                        agility: npt.NDArray[np.float64]) -> list[float]:
+        """The bearings (rad) of the agile obstacles at rest whose speed cap
+        (:func:`~planner.fusion_kernel.agile_speed`) holds the AGV at (x, y), facing
+        ``heading``, to a creep."""
+        cfg = self.config
+        dwa = cfg.dwa
+        c, s = math.cos(heading), math.sin(heading)
+        held = []
+        for o in range(len(rows)):
+            dx, dy = float(rows[o, 0]) - x, float(rows[o, 1]) - y
+            if agility[o] <= 0.0 or dx * c + dy * s <= 0.0 \
+                    or math.hypot(rows[o, 2], rows[o, 3]) > cfg.static_speed_mps:
+                continue
+            gap = math.hypot(dx, dy) - float(rows[o, 4]) - dwa.robot_radius
+            if yielding_stand_speed(gap, float(agility[o]), cfg.agile_yield_m,
+                                    cfg.agile_margin_m, dwa.max_accel, dwa.control_period,
+                                    dwa.max_speed) <= cfg.creep_speed_mps:
+                held.append(math.atan2(dy, dx))
+        return held
+
+    def _heading_past_people(self, x: float, y: float, heading: float, towards: float,
+                             rows: npt.NDArray[np.float64], agility: npt.NDArray[np.float64],
+                             limit: float) -> float | None:
+        """The heading (rad) nearest ``towards`` (the target's bearing) that puts every
+        person at rest who holds the AGV still, facing ``heading`` or ``towards``, at least
+        ``_PAST_PEOPLE_RAD`` behind its centre line, where the cap sets no limit; None
+        when nobody holds it so, or no heading within ``limit`` of the target clears them.
+
+        The cap, from the heading of the moment, holds an AGV still that came to rest at
+        its margin from a person at rest whom its path passes abeam: with the target a
+        hair ahead of square to the person, every forward arc closes in on them (20 AGVs,
+        seed 5, at bc85b39: 120 s beside the pause spot at a walkway's end, one person
+        after another standing there)."""
+        held = sorted(set(self._holding_people(x, y, heading, rows, agility)
+                          + self._holding_people(x, y, towards, rows, agility)))
+        if not held:
+            return None
+        clear = 0.5 * math.pi + _PAST_PEOPLE_RAD
+        best: float | None = None
+        for h in [towards] + [b + side * clear for b in held for side in (1.0, -1.0)]:
+            off = abs(_wrap(h - towards))
+            if off <= limit and all(abs(_wrap(h - o)) >= clear - 1e-9 for o in held) \
+                    and (best is None or off < abs(_wrap(best - towards))):
+                best = h
+        return best
+
     def _in_grid_frame(self, points: npt.NDArray[np.float64] | None
                        ) -> npt.NDArray[np.float64] | None:
         """``points`` (m) in the grid's own frame (origin at its corner, no yaw), or None."""

@@ -483,3 +483,32 @@ def test_an_agv_at_rest_at_the_margin_of_a_pallet_backs_out_and_drives_on(
     assert not any(e.startswith("stuck") for e in events), events
     assert closest > fp.config.dwa.robot_radius   # it never touched the pallet
 
+
+@pytest.mark.parametrize("heading", [0.48, 0.8, 1.713, 2.5])
+def test_an_agv_at_its_margin_from_a_person_at_rest_it_passes_abeam_drives_on(
+        heading: float) -> None:
+    # 20 AGVs, seed 5, at bc85b39: agv07, bound for P3-delivery, stood 120 s at (51.46,
+    # 15.55), its path passing a person at rest (the pause spot at a walkway's end, one
+    # person after another) abeam, the AGV at its margin from them (0.15 m between the
+    # footprints), the person 0.006 rad ahead of square: the people cap, from the heading
+    # of the moment, held it still, and the target's bearing was no better.
+    from planner.kinematics import arc_pose
+
+    fp = _factory_planner((50.0, 25.25))
+    person_xy = (51.0, 16.5)
+    person = Obstacles.from_points([person_xy], radii=0.4, agility=1.3)
+    pose, vel = (51.456, 15.554, heading), (0.0, 0.0)
+    start_gap = math.hypot(pose[0] - person_xy[0], pose[1] - person_xy[1])
+    events: list[str] = []
+    closest = math.inf
+    for k in range(600):
+        cmd = fp.step(pose, vel, person, t=k * 0.1)
+        events += list(cmd.decision.events)
+        vel = (cmd.v, cmd.w)
+        pose = arc_pose(*pose, cmd.v, cmd.w, 0.1)
+        closest = min(closest, math.hypot(pose[0] - person_xy[0], pose[1] - person_xy[1]))
+        if fp.mode == "arrived":
+            break
+    assert fp.mode == "arrived", (pose, events)
+    assert not any(e.startswith("stuck") for e in events), events
+    assert closest >= start_gap - 0.01   # it never closed in on the person
