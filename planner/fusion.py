@@ -175,9 +175,11 @@ class FusionConfig:
     creeps past anyone standing near its way; a person the AGV is not ahead of walks
     away from it; a person behind the AGV sets no cap, driving on takes it away): a
     contact is then a person walking into a standing AGV (see
-    :func:`planner.fusion_kernel.agile_speed`). ``walker_radius_m``: the size (m, margin
-    included) of a person who may step out from a walkway a wall hides (see the
-    planner's ``walkways``).
+    :func:`planner.fusion_kernel.agile_speed`); an AGV that cap holds at rest beside a
+    person at rest whom its way passes abeam first turns on the spot, the least it can,
+    to put them behind (:meth:`FusionPlanner._heading_past_people`).
+    ``walker_radius_m``: the size (m, margin included) of a person who may step out from
+    a walkway a wall hides (see the planner's ``walkways``).
     """
 
     dwa: DwaConfig = field(default_factory=DwaConfig)
