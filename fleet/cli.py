@@ -14,6 +14,7 @@ __all__ = ["UserError", "main"]
 # Each module registers one or more sub-commands; their order is the help's order.
 COMMAND_MODULES: tuple[str, ...] = (
     "fleet.commands.sim",
+    "fleet.commands.campaign",
     "fleet.commands.router",
     "fleet.commands.viewer",
     "fleet.commands.paper",

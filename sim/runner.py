@@ -171,13 +171,23 @@ class FleetRunner:
 
     # ------------------------------------------------------------------ run
     def run(self, *, progress: Callable[[float, float], None] | None = None,
-            frames: Callable[[TelemetryFrame], None] | None = None) -> RunResult:
+            frames: Callable[[TelemetryFrame], None] | None = None,
+            events: Callable[[StepResult, list[FleetEvent]], None] | None = None,
+            ) -> RunResult:
         """Simulate ``hours``; ``progress(t, end)`` is called about once per simulated minute,
-        ``frames`` receives a telemetry frame every ``frame_every`` ticks."""
+        ``frames`` receives a telemetry frame every ``frame_every`` ticks, ``events`` the
+        dispatcher's events of each tick that has any, with that tick's result (while the
+        world is as they found it: a stuck AGV is where it stands)."""
         with self._stack:
             wall0 = time.perf_counter()
             end = self.config.hours * 3600.0
             for result in self._ticks(end):
+                if events is not None:
+                    fresh = self.dispatcher.take_events()
+                    if fresh:
+                        events(result, fresh)
+                        if frames is not None:
+                            self._events.extend(fresh)   # the next frame shows them too
                 if frames is not None and result.tick % self.config.frame_every == 0:
                     frames(self._frame(result))
                 if progress is not None and result.tick % 600 == 0:

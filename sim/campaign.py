@@ -1,0 +1,195 @@
+"""A campaign: many seeded shifts of one site at several fleet sizes, and whether each size
+carries the production plan.
+
+A shift is one :class:`~sim.runner.FleetRunner` run (what ``agvfleet sim --json`` runs);
+besides its KPIs it keeps every watchdog event (``stuck``, ``parking_abandoned``) and
+resolved deadlock with the AGV's pose and its planner's reason at that tick, and every
+contact, so that a missed bar says where to look. A fleet size meets the bar when none of
+its shifts had a collision or a stuck event (an AGV with a job and no progress for more
+than the dispatcher's ``stuck_after_s``, 120 s: an unresolved deadlock) and every released
+job is accounted for.
+
+Shifts are independent and deterministic (one seed, one run, bit for bit), so they run in
+a pool of processes, and each finished shift is written to its own JSON file at once: an
+interrupted campaign loses only the shifts still running, and run again with the same
+folder it runs only those (:func:`shift_path`).
+
+Example::
+
+    records = [run_shift(ShiftSpec("printing-factory", agvs=10, seed=s, hours=0.1))
+               for s in (1, 2)]
+    summary = summarise(records)[10]
+    summary.meets_bar
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+__all__ = [
+    "WATCHED_EVENTS",
+    "ShiftSpec",
+    "SizeSummary",
+    "load_shift",
+    "run_shift",
+    "shift_path",
+    "summarise",
+]
+
+# the dispatcher's events a campaign keeps, with the scene they happened in
+WATCHED_EVENTS = ("stuck", "parking_abandoned", "deadlock_resolved")
+
+
+@dataclass(frozen=True)
+class ShiftSpec:
+    """One shift: the site (a bundled name or a site file), fleet size, seed, simulated
+    hours, traffic coordination on or off, and a demand scale (None: the site's own)."""
+
+    site: str
+    agvs: int
+    seed: int
+    hours: float
+    coordination: bool = True
+    demand_scale: float | None = None
+
+    def key(self) -> dict[str, object]:
+        """What identifies the shift in its record (a resumed campaign checks it)."""
+        return asdict(self)
+
+
+def run_shift(spec: ShiftSpec, watch: Sequence[str] = WATCHED_EVENTS) -> dict[str, object]:
+    """Run one shift; its record: the spec, the KPIs (``agvfleet sim --json``'s), the
+    dispatcher's events of the kinds in ``watch`` with their scenes, and the contacts."""
+    from fleet.site import load_site
+    from sim.runner import FleetRunner, RunConfig
+
+    site = load_site(spec.site)
+    if spec.demand_scale is not None:
+        site = site.with_demand_scale(spec.demand_scale)
+    runner = FleetRunner(site, RunConfig(agvs=spec.agvs, hours=spec.hours, seed=spec.seed,
+                                         coordination=spec.coordination))
+    watched: list[dict[str, object]] = []
+
+    def keep(result: object, events: Sequence[object]) -> None:
+        from fleet.telemetry.frames import FleetEvent
+        from sim.world import StepResult
+
+        assert isinstance(result, StepResult)
+        poses = dict(zip(result.state.agv_ids, result.state.agv_pose.tolist(), strict=True))
+        for ev in events:
+            assert isinstance(ev, FleetEvent)
+            if ev.kind not in watch:
+                continue
+            row: dict[str, object] = {"t": ev.t, "kind": ev.kind, "agv": ev.agv_id,
+                                      "job": ev.job_id, "text": ev.text}
+            if ev.agv_id in poses:
+                row["pose"] = [round(v, 3) for v in poses[ev.agv_id]]
+                decision = runner.controllers[ev.agv_id].decision
+                row["planner"] = None if decision is None else decision.reason
+            watched.append(row)
+
+    kpis = runner.run(events=keep).kpis.as_dict()
+    contacts = [{"t": c.t, "kind": str(c.kind), "agv": c.agv_id, "other": c.other,
+                 "x": round(c.x, 3), "y": round(c.y, 3)} for c in runner.world.collisions]
+    return {"spec": spec.key(), "kpis": kpis, "events": watched, "contacts": contacts}
+
+
+def shift_path(folder: Path, spec: ShiftSpec) -> Path:
+    """Where a shift's record is kept in a campaign's folder."""
+    mode = "coord" if spec.coordination else "reactive"
+    return folder / f"{Path(spec.site).stem}_{mode}_a{spec.agvs}_s{spec.seed}.json"
+
+
+def load_shift(path: Path, spec: ShiftSpec) -> dict[str, object] | None:
+    """A finished shift's record from ``path``, or None when there is none or it is not
+    a whole record (a write cut short: the shift is run again).
+
+    Raises:
+        ValueError: ``path`` holds the record of another shift (other hours, demand or
+            site file of the same name): another campaign's, which is not overwritten.
+    """
+    try:
+        record = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    if not isinstance(record, dict) or not isinstance(record.get("kpis"), dict):
+        return None
+    if record.get("spec") != spec.key():
+        raise ValueError(f"{path} holds another campaign's shift ({record.get('spec')}); "
+                         "give this campaign a folder of its own")
+    return record
+
+
+@dataclass(frozen=True)
+class SizeSummary:
+    """One fleet size over its shifts (sums, ranges and means as named; gaps m, lead s)."""
+
+    agvs: int
+    seeds: tuple[int, ...]
+    released: int
+    completed: int
+    accounted: bool
+    collisions: int
+    stuck: int
+    deadlocks_resolved: int
+    yields: tuple[int, int]
+    parking_abandoned: int
+    min_agv_gap_m: float
+    min_person_gap_m: float
+    jobs_per_hour: float
+    lead_time_s: float
+    utilisation: float
+
+    @property
+    def meets_bar(self) -> bool:
+        """No collision, no stuck event, every released job accounted for."""
+        return self.collisions == 0 and self.stuck == 0 and self.accounted
+
+
+def summarise(records: Iterable[dict[str, object]]) -> dict[int, SizeSummary]:
+    """The records' KPIs by fleet size, smallest first."""
+    by_size: dict[int, list[dict[str, object]]] = {}
+    for record in records:
+        kpis = record["kpis"]
+        assert isinstance(kpis, dict)
+        by_size.setdefault(int(_number(kpis["agvs"])), []).append(kpis)
+    return {n: _summary(n, sorted(ks, key=lambda k: _number(k["seed"])))
+            for n, ks in sorted(by_size.items())}
+
+
+def _number(value: object) -> float:
+    """A KPI's number (None, an infinity in JSON, is inf)."""
+    if value is None:
+        return math.inf
+    if not isinstance(value, int | float):
+        raise TypeError(f"a KPI should be a number, got {value!r}")
+    return float(value)
+
+
+def _summary(agvs: int, ks: list[dict[str, object]]) -> SizeSummary:
+    def total(key: str) -> int:
+        return sum(int(_number(k[key])) for k in ks)
+
+    def extra(key: str) -> int:
+        return sum(int(_number(e.get(key, 0))) for e in (k.get("extra") for k in ks)
+                   if isinstance(e, dict))
+
+    def mean(key: str) -> float:
+        values = [_number(k[key]) for k in ks if k[key] is not None]
+        return sum(values) / len(values) if values else math.nan
+
+    yields = [int(_number(k["yields"])) for k in ks]
+    return SizeSummary(
+        agvs=agvs, seeds=tuple(int(_number(k["seed"])) for k in ks),
+        released=total("jobs_released"), completed=total("jobs_completed"),
+        accounted=all(k["accounted"] is True for k in ks), collisions=total("collisions"),
+        stuck=total("stuck_events"), deadlocks_resolved=total("deadlocks_resolved"),
+        yields=(min(yields), max(yields)), parking_abandoned=extra("parking_abandoned"),
+        min_agv_gap_m=min(_number(k["min_agv_separation_m"]) for k in ks),
+        min_person_gap_m=min(_number(k["min_person_separation_m"]) for k in ks),
+        jobs_per_hour=mean("completed_per_hour"), lead_time_s=mean("lead_time_mean_s"),
+        utilisation=mean("utilisation"))

@@ -1,0 +1,153 @@
+"""``agvfleet campaign`` and :mod:`sim.campaign`: shifts, their records, the bar, resuming."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from fleet.cli import main
+from fleet.site import load_site
+from sim.campaign import ShiftSpec, load_shift, run_shift, shift_path, summarise
+from sim.runner import FleetRunner, RunConfig
+
+SHORT = 0.02   # simulated hours: 72 s, a few jobs assigned
+
+
+def _kpis_but_wall(k: dict[str, object]) -> dict[str, object]:
+    return {key: v for key, v in k.items() if key not in ("wall_seconds", "real_time_factor")}
+
+
+def test_a_shift_is_the_run_agvfleet_sim_makes_with_its_events_where_they_happened() -> None:
+    spec = ShiftSpec("printing-factory", agvs=3, seed=2, hours=SHORT)
+    record = run_shift(spec, watch=("assignment",))
+    plain = FleetRunner(load_site("printing-factory"),
+                        RunConfig(agvs=3, hours=SHORT, seed=2)).run().kpis.as_dict()
+    assert _kpis_but_wall(record["kpis"]) == _kpis_but_wall(plain)  # type: ignore[arg-type]
+    assert record["spec"] == spec.key()
+    events = record["events"]
+    assert isinstance(events, list) and events, "three AGVs are given jobs in 72 s"
+    for ev in events:
+        assert ev["kind"] == "assignment" and ev["agv"].startswith("agv")
+        assert len(ev["pose"]) == 3 and 0.0 <= ev["t"] <= SHORT * 3600
+    assert record["contacts"] == []
+    json.dumps(record)   # a record is plain JSON
+
+
+def test_the_runner_hands_each_ticks_events_to_the_hook_and_still_to_the_frames() -> None:
+    seen: list[tuple[float, float]] = []
+    framed: list[float] = []
+    runner = FleetRunner(load_site("printing-factory"),
+                         RunConfig(agvs=3, hours=SHORT, seed=2, frame_every=5))
+    runner.run(events=lambda result, evs: seen.extend((result.t, e.t) for e in evs),
+               frames=lambda frame: framed.extend(e.t for e in frame.events
+                                                  if e.kind == "assignment"))
+    assert seen
+    # an event comes with the tick it happened in (tick 0's with the first step)
+    assert all(ev_t <= t < ev_t + 0.1 + 1e-6 for t, ev_t in seen)
+    hooked = sorted(ev_t for t, ev_t in seen)
+    assert set(framed) <= set(hooked) and framed
+
+
+def _record(agvs: int, seed: int, **kpis: object) -> dict[str, object]:
+    base: dict[str, object] = {
+        "agvs": agvs, "seed": seed, "jobs_released": 10, "jobs_completed": 9,
+        "accounted": True, "collisions": 0, "stuck_events": 0, "deadlocks_resolved": 1,
+        "yields": 5, "extra": {"parking_abandoned": 2}, "min_agv_separation_m": 0.2,
+        "min_person_separation_m": None, "completed_per_hour": 90.0,
+        "lead_time_mean_s": 100.0, "utilisation": 0.5}
+    base.update(kpis)
+    return {"spec": {}, "kpis": base, "events": [], "contacts": []}
+
+
+def test_a_size_meets_the_bar_only_without_collisions_stuck_agvs_or_lost_jobs() -> None:
+    s = summarise([_record(10, 2, yields=9, min_agv_separation_m=0.1,
+                           completed_per_hour=110.0),
+                   _record(10, 1), _record(20, 1, stuck_events=1),
+                   _record(40, 1, collisions=2), _record(5, 1, accounted=False)])
+    assert list(s) == [5, 10, 20, 40]
+    ten = s[10]
+    assert ten.meets_bar and ten.seeds == (1, 2) and ten.released == 20
+    assert ten.completed == 18 and ten.yields == (5, 9) and ten.parking_abandoned == 4
+    assert ten.min_agv_gap_m == pytest.approx(0.1) and ten.jobs_per_hour == pytest.approx(100)
+    assert ten.min_person_gap_m == float("inf")     # no person met: JSON's null
+    assert not s[20].meets_bar and s[20].stuck == 1
+    assert not s[40].meets_bar and s[40].collisions == 2
+    assert not s[5].meets_bar and not s[5].accounted
+
+
+def _campaign(capsys: pytest.CaptureFixture[str], out: Path,
+              *extra: str) -> tuple[int, str, str]:
+    status = main(["campaign", "--sizes", "2", "--seeds", "1-2", "--hours", "0.01",
+                   "--workers", "1", "--out", str(out), *extra])
+    stdout, stderr = capsys.readouterr()
+    return status, stdout, stderr
+
+
+def test_a_campaign_keeps_each_shift_and_run_again_runs_only_what_it_lacks(
+        capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    status, first, err = _campaign(capsys, tmp_path, "--check")
+    assert status == 0, err
+    assert "2 to run" in err
+    files = sorted(p.name for p in tmp_path.glob("*.json"))
+    assert files == ["printing-factory_coord_a2_s1.json", "printing-factory_coord_a2_s2.json"]
+    table = [line for line in first.splitlines() if line.lstrip().startswith("2 ")]
+    assert len(table) == 1 and table[0].endswith("met")
+
+    # a record cut short by a crash is run again; the whole one is not
+    spec = ShiftSpec("printing-factory", agvs=2, seed=2, hours=0.01)
+    shift_path(tmp_path, spec).write_text('{"spec": {"site"', encoding="utf-8")
+    kept = shift_path(tmp_path, ShiftSpec("printing-factory", agvs=2, seed=1, hours=0.01))
+    before = kept.stat().st_mtime_ns
+    status, again, err = _campaign(capsys, tmp_path)
+    assert status == 0 and "(1 already in" in err and "1 to run" in err
+    assert kept.stat().st_mtime_ns == before
+    assert again == first                  # the same shifts, bit for bit, the same table
+    assert load_shift(shift_path(tmp_path, spec), spec) is not None
+
+    # a stored shift with a stuck AGV: the size misses the bar, and --check says so
+    record = json.loads(kept.read_text(encoding="utf-8"))
+    record["kpis"]["stuck_events"] = 1
+    record["events"] = [{"t": 30.0, "kind": "stuck", "agv": "agv01", "job": "j1",
+                         "text": "agv01 made no progress for 121 s on j1",
+                         "pose": [1.0, 2.0, 0.0], "planner": "DWA towards path node 1"}]
+    kept.write_text(json.dumps(record), encoding="utf-8")
+    status, missed, err = _campaign(capsys, tmp_path, "--check")
+    assert status == 3 and "0 to run" in err
+    assert "MISSED" in missed and "agv01 made no progress for 121 s" in missed
+    assert "[1.0, 2.0, 0.0]" in missed
+
+
+def test_a_shift_of_another_campaign_in_the_folder_is_neither_taken_nor_overwritten(
+        capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    status, _, _ = _campaign(capsys, tmp_path)
+    assert status == 0
+    kept = shift_path(tmp_path, ShiftSpec("printing-factory", agvs=2, seed=1, hours=0.01))
+    before = kept.read_bytes()
+    status = main(["campaign", "--sizes", "2", "--seeds", "1", "--hours", "0.005",
+                   "--workers", "1", "--out", str(tmp_path)])
+    _, err = capsys.readouterr()
+    assert status == 1 and "another campaign's shift" in err and "Traceback" not in err
+    assert kept.read_bytes() == before
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["--seeds", "5-1"], "runs backwards"),
+    (["--seeds", "1,x"], "'x' is not a seed"),
+    (["--sizes", "0"], "at least 1"),
+    (["--sizes", "2,999"], "too many"),
+    (["--sizes", "two"], "not a comma-separated list"),
+    (["--hours", "0"], "--hours must be a positive number"),
+    (["--workers", "0"], "--workers must be at least 1"),
+    (["--demand-scale", "-2"], "--demand-scale must be a positive number"),
+    (["no-such-site"], "no-such-site"),
+])
+def test_a_campaign_refuses_bad_input_in_one_line_before_running_anything(
+        capsys: pytest.CaptureFixture[str], tmp_path: Path, args: list[str],
+        message: str) -> None:
+    status = main(["campaign", "--out", str(tmp_path), *args])
+    _, err = capsys.readouterr()
+    assert status == 1
+    assert message in err and "Traceback" not in err
+    assert not list(tmp_path.glob("*.json"))
