@@ -29,9 +29,16 @@ import math
 from collections.abc import Iterable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import TypedDict
+
+from fleet.site import load_site
+from fleet.telemetry.frames import FleetEvent
+from sim.runner import FleetRunner, RunConfig
+from sim.world import StepResult
 
 __all__ = [
     "WATCHED_EVENTS",
+    "ShiftRecord",
     "ShiftSpec",
     "SizeSummary",
     "load_shift",
@@ -42,6 +49,17 @@ __all__ = [
 
 # the dispatcher's events a campaign keeps, with the scene they happened in
 WATCHED_EVENTS = ("stuck", "parking_abandoned", "deadlock_resolved")
+
+
+class ShiftRecord(TypedDict):
+    """What a campaign keeps of one shift (plain JSON): its spec (:meth:`ShiftSpec.key`),
+    its KPIs (``agvfleet sim --json``'s), the watched events with the AGV's pose and its
+    planner's reason, and the contacts."""
+
+    spec: dict[str, object]
+    kpis: dict[str, object]
+    events: list[dict[str, object]]
+    contacts: list[dict[str, object]]
 
 
 @dataclass(frozen=True)
@@ -61,12 +79,9 @@ class ShiftSpec:
         return asdict(self)
 
 
-def run_shift(spec: ShiftSpec, watch: Sequence[str] = WATCHED_EVENTS) -> dict[str, object]:
+def run_shift(spec: ShiftSpec, watch: Sequence[str] = WATCHED_EVENTS) -> ShiftRecord:
     """Run one shift; its record: the spec, the KPIs (``agvfleet sim --json``'s), the
     dispatcher's events of the kinds in ``watch`` with their scenes, and the contacts."""
-    from fleet.site import load_site
-    from sim.runner import FleetRunner, RunConfig
-
     site = load_site(spec.site)
     if spec.demand_scale is not None:
         site = site.with_demand_scale(spec.demand_scale)
@@ -74,14 +89,9 @@ def run_shift(spec: ShiftSpec, watch: Sequence[str] = WATCHED_EVENTS) -> dict[st
                                          coordination=spec.coordination))
     watched: list[dict[str, object]] = []
 
-    def keep(result: object, events: Sequence[object]) -> None:
-        from fleet.telemetry.frames import FleetEvent
-        from sim.world import StepResult
-
-        assert isinstance(result, StepResult)
+    def keep(result: StepResult, events: list[FleetEvent]) -> None:
         poses = dict(zip(result.state.agv_ids, result.state.agv_pose.tolist(), strict=True))
         for ev in events:
-            assert isinstance(ev, FleetEvent)
             if ev.kind not in watch:
                 continue
             row: dict[str, object] = {"t": ev.t, "kind": ev.kind, "agv": ev.agv_id,
@@ -104,7 +114,7 @@ def shift_path(folder: Path, spec: ShiftSpec) -> Path:
     return folder / f"{Path(spec.site).stem}_{mode}_a{spec.agvs}_s{spec.seed}.json"
 
 
-def load_shift(path: Path, spec: ShiftSpec) -> dict[str, object] | None:
+def load_shift(path: Path, spec: ShiftSpec) -> ShiftRecord | None:
     """A finished shift's record from ``path``, or None when there is none or it is not
     a whole record (a write cut short: the shift is run again).
 
@@ -116,12 +126,15 @@ def load_shift(path: Path, spec: ShiftSpec) -> dict[str, object] | None:
         record = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, ValueError):
         return None
-    if not isinstance(record, dict) or not isinstance(record.get("kpis"), dict):
+    if not isinstance(record, dict) or not isinstance(record.get("kpis"), dict) \
+            or not isinstance(record.get("events"), list) \
+            or not isinstance(record.get("contacts"), list):
         return None
     if record.get("spec") != spec.key():
         raise ValueError(f"{path} holds another campaign's shift ({record.get('spec')}); "
                          "give this campaign a folder of its own")
-    return record
+    return ShiftRecord(spec=record["spec"], kpis=record["kpis"], events=record["events"],
+                       contacts=record["contacts"])
 
 
 @dataclass(frozen=True)
@@ -150,12 +163,11 @@ class SizeSummary:
         return self.collisions == 0 and self.stuck == 0 and self.accounted
 
 
-def summarise(records: Iterable[dict[str, object]]) -> dict[int, SizeSummary]:
+def summarise(records: Iterable[ShiftRecord]) -> dict[int, SizeSummary]:
     """The records' KPIs by fleet size, smallest first."""
     by_size: dict[int, list[dict[str, object]]] = {}
     for record in records:
         kpis = record["kpis"]
-        assert isinstance(kpis, dict)
         by_size.setdefault(int(_number(kpis["agvs"])), []).append(kpis)
     return {n: _summary(n, sorted(ks, key=lambda k: _number(k["seed"])))
             for n, ks in sorted(by_size.items())}

@@ -31,7 +31,7 @@ from fleet.site import load_site
 if TYPE_CHECKING:
     from collections.abc import Mapping
 
-    from sim.campaign import SizeSummary
+    from sim.campaign import ShiftRecord, SizeSummary
 
 __all__ = ["parse_seeds", "register", "run"]
 
@@ -124,7 +124,7 @@ def run(args: argparse.Namespace) -> int:
               f"({len(specs) - len(todo)} already in {folder}), {len(todo)} to run on "
               f"{min(args.workers, max(len(todo), 1))} workers", file=sys.stderr)
         with ProcessPoolExecutor(max_workers=args.workers) as pool:
-            running: dict[Future[dict[str, object]], ShiftSpec] = {
+            running: dict[Future[ShiftRecord], ShiftSpec] = {
                 pool.submit(run_shift, spec): spec for spec in todo}
             while running:
                 done, _ = wait(running, return_when=FIRST_COMPLETED)
@@ -134,8 +134,8 @@ def run(args: argparse.Namespace) -> int:
                     _write(shift_path(folder, spec), record)
                     records[spec] = record
                     print(f"  {spec.agvs} AGVs seed {spec.seed}: "
-                          f"{record['kpis']['deadlocks_unresolved']} stuck, "  # type: ignore[index]
-                          f"{record['kpis']['collisions']} collisions",  # type: ignore[index]
+                          f"{record['kpis']['stuck_events']} stuck, "
+                          f"{record['kpis']['collisions']} collisions",
                           file=sys.stderr)
     finished = [records[spec] for spec in specs]
     summaries = summarise(r for r in finished if r is not None)
@@ -147,7 +147,7 @@ def run(args: argparse.Namespace) -> int:
     return BAR_MISSED if args.check and missed else 0
 
 
-def _write(path: Path, record: dict[str, object]) -> None:
+def _write(path: Path, record: ShiftRecord) -> None:
     """Write a record whole or not at all (a crash mid-write leaves no half file)."""
     tmp = path.with_suffix(".json.tmp")
     tmp.write_text(json.dumps(record, sort_keys=True), encoding="utf-8")
@@ -177,18 +177,17 @@ def _figure(value: float, digits: int) -> str:
     return f"{value:.{digits}f}" if math.isfinite(value) else "-"
 
 
-def _print_scenes(records: list[dict[str, object]], out: TextIO) -> None:
+def _print_scenes(records: list[ShiftRecord], out: TextIO) -> None:
     """Every stuck event and contact, with where it happened."""
     lines = []
     for record in records:
         spec = record["spec"]
-        assert isinstance(spec, dict)
         head = f"{spec['agvs']} AGVs seed {spec['seed']}"
-        for ev in record["events"]:  # type: ignore[attr-defined]
+        for ev in record["events"]:
             if ev["kind"] == "stuck":
                 lines.append(f"  {head}, t {ev['t']:.0f} s: {ev['text']}; at "
                              f"{ev.get('pose')}, planner: {ev.get('planner')}")
-        for c in record["contacts"]:  # type: ignore[attr-defined]
+        for c in record["contacts"]:
             lines.append(f"  {head}, t {c['t']:.1f} s: contact {c['kind']} {c['agv']} - "
                          f"{c['other']} at ({c['x']}, {c['y']})")
     if lines:

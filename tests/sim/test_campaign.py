@@ -24,7 +24,7 @@ def test_a_shift_is_the_run_agvfleet_sim_makes_with_its_events_where_they_happen
     record = run_shift(spec, watch=("assignment",))
     plain = FleetRunner(load_site("printing-factory"),
                         RunConfig(agvs=3, hours=SHORT, seed=2)).run().kpis.as_dict()
-    assert _kpis_but_wall(record["kpis"]) == _kpis_but_wall(plain)  # type: ignore[arg-type]
+    assert _kpis_but_wall(record["kpis"]) == _kpis_but_wall(plain)
     assert record["spec"] == spec.key()
     events = record["events"]
     assert isinstance(events, list) and events, "three AGVs are given jobs in 72 s"
