@@ -588,23 +588,17 @@ class FusionPlanner:
                         rows: npt.NDArray[np.float64],
                         agility: npt.NDArray[np.float64]) -> list[float]:
         """The bearings (rad) of the agile obstacles at rest whose speed cap
-        (:func:`~planner.fusion_kernel.agile_speed`) holds the AGV at (x, y), facing
-        ``heading``, to a creep."""
+        (:func:`~planner.fusion_kernel.agile_speed`, one at a time) holds the AGV at
+        (x, y), facing ``heading``, to a creep."""
         cfg = self.config
         dwa = cfg.dwa
-        c, s = math.cos(heading), math.sin(heading)
-        held = []
-        for o in range(len(rows)):
-            dx, dy = float(rows[o, 0]) - x, float(rows[o, 1]) - y
-            if agility[o] <= 0.0 or dx * c + dy * s <= 0.0 \
-                    or math.hypot(rows[o, 2], rows[o, 3]) > cfg.static_speed_mps:
-                continue
-            gap = math.hypot(dx, dy) - float(rows[o, 4]) - dwa.robot_radius
-            if yielding_stand_speed(gap, float(agility[o]), cfg.agile_yield_m,
-                                    cfg.agile_margin_m, dwa.max_accel, dwa.control_period,
-                                    dwa.max_speed) <= cfg.creep_speed_mps:
-                held.append(math.atan2(dy, dx))
-        return held
+        at_rest = np.hypot(rows[:, 2], rows[:, 3]) <= cfg.static_speed_mps
+        return [math.atan2(rows[o, 1] - y, rows[o, 0] - x)
+                for o in np.flatnonzero(at_rest & (agility > 0.0))
+                if agile_speed(x, y, heading, rows[o:o + 1], agility[o:o + 1],
+                               dwa.robot_radius, cfg.agile_margin_m, cfg.agile_yield_m,
+                               dwa.max_accel, dwa.control_period, dwa.max_speed)
+                <= cfg.creep_speed_mps]
 
     def _heading_past_people(self, x: float, y: float, heading: float, towards: float,
                              rows: npt.NDArray[np.float64], agility: npt.NDArray[np.float64],
