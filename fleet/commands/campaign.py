@@ -137,10 +137,10 @@ def run(args: argparse.Namespace) -> int:
                           f"{record['kpis']['stuck_events']} stuck, "
                           f"{record['kpis']['collisions']} collisions",
                           file=sys.stderr)
-    finished = [records[spec] for spec in specs]
-    summaries = summarise(r for r in finished if r is not None)
+    finished = [r for spec in specs if (r := records[spec]) is not None]
+    summaries = summarise(finished)
     _print_table(site.name, args, summaries, sys.stdout)
-    _print_scenes([r for r in finished if r is not None], sys.stdout)
+    _print_scenes(finished, sys.stdout)
     if args.json:
         print(json.dumps(finished, sort_keys=True))
     missed = [n for n, s in summaries.items() if not s.meets_bar]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import replace
 
 import numpy as np
@@ -171,12 +172,19 @@ def test_bad_goal_and_config_are_clear_errors() -> None:
         FusionConfig(stuck_after_s=-1.0)
 
 
-def _drive(fp: FusionPlanner, pose: tuple[float, float, float], seconds: float,
-           obstacles: object = None) -> tuple[tuple[float, float, float], list[str]]:
-    """Step ``fp`` on exact unicycle arcs; ``obstacles(t, pose)`` gives what it senses."""
+Pose = tuple[float, float, float]
+
+
+def _drive(fp: FusionPlanner, pose: Pose, seconds: float, obstacles: object = None,
+           gap: Callable[[Pose], float] = lambda pose: math.inf,
+           ) -> tuple[Pose, list[str], float]:
+    """Step ``fp`` from rest on exact unicycle arcs until it arrives or ``seconds`` are up;
+    ``obstacles(t, pose)`` gives what it senses. The last pose, every event, and the
+    smallest ``gap(pose)`` met on the way."""
     from planner.kinematics import arc_pose
 
     vel = (0.0, 0.0)
+    closest = math.inf
     events: list[str] = []
     for k in range(round(seconds / 0.1)):
         t = k * 0.1
@@ -185,9 +193,10 @@ def _drive(fp: FusionPlanner, pose: tuple[float, float, float], seconds: float,
         events += list(cmd.decision.events)
         vel = (cmd.v, cmd.w)
         pose = arc_pose(*pose, cmd.v, cmd.w, 0.1)
+        closest = min(closest, gap(pose))
         if fp.mode == "arrived":
             break
-    return pose, events
+    return pose, events, closest
 
 
 def test_sight_speed_solves_the_stopping_sight_distance() -> None:
@@ -237,7 +246,7 @@ def test_a_blocked_dead_end_is_waited_for_and_driven_once_the_pallet_has_gone() 
     grid = GridMap.from_blocked(blocked)
     pallet = Obstacles.from_points([[10.5, 1.5], [10.5, 2.5], [10.5, 3.5]], radii=0.6)
     fp = FusionPlanner(grid, (18.5, 2.5, None))
-    pose, events = _drive(fp, (1.5, 2.5, 0.0), 120.0,
+    pose, events, _ = _drive(fp, (1.5, 2.5, 0.0), 120.0,
                           lambda t, pose: pallet if 2.0 < t < 50.0 else None)
     assert any(e.startswith("stuck:") for e in events), events
     assert fp.mode == "arrived"  # it waited, it did not give up
@@ -336,7 +345,7 @@ def test_an_agv_pushed_into_a_bay_beside_a_one_lane_aisle_drives_out_of_it(
     probe.step((*start, 1.54), (0.0, 0.0), None, t=0.0)
     assert math.dist(probe.path[0], probe.path[1]) < 0.3  # the first target: beside it
     fp = FusionPlanner(grid, (5.125, 14.5, None), config=config)
-    pose, _ = _drive(fp, (*start, 1.54), 60.0)
+    pose, _, _ = _drive(fp, (*start, 1.54), 60.0)
     assert fp.mode == "arrived"
     assert math.hypot(pose[0] - 5.125, pose[1] - 14.5) <= config.goal_tolerance_m
 
@@ -390,21 +399,9 @@ def test_an_agv_at_rest_right_at_its_margin_by_a_wall_drives_on(
     # wall, the guarded radius 0.55 m. With no arc allowed under the margin, every forward
     # arc closed in on the corner (each starts along the heading) and the AGV at the lane's
     # exit stood through four recoveries (8 AGVs, seed 4, and 10 AGVs, seed 1, at f2c7900).
-    from planner.kinematics import arc_pose
-
     fp = _factory_planner(goal)
     config = fp.config
-    pose, vel = start, (0.0, 0.0)
-    closest = math.inf
-    events: list[str] = []
-    for k in range(300):
-        cmd = fp.step(pose, vel, None, t=k * 0.1)
-        events += list(cmd.decision.events)
-        vel = (cmd.v, cmd.w)
-        pose = arc_pose(*pose, cmd.v, cmd.w, 0.1)
-        closest = min(closest, fp._clearance(pose[0], pose[1]))
-        if fp.mode == "arrived":
-            break
+    pose, events, closest = _drive(fp, start, 30.0, gap=lambda p: fp._clearance(p[0], p[1]))
     assert fp.mode == "arrived", (pose, events)
     assert not any(e.startswith("stuck") for e in events)
     dwa = config.dwa
@@ -421,21 +418,12 @@ def test_a_person_at_rest_beside_the_agv_does_not_keep_it_inside_its_margin_by_a
     # margin was vetoed while anyone stood within reach, moving or not, and it stood for
     # good. Here the same: under the entrance's south-west corner of lane-P1-P2, where the
     # AGV must back out (see the test above), with a person at rest 1.17 m away.
-    from planner.kinematics import arc_pose
-
     fp = _factory_planner((30.0, 25.25))
-    pose, vel = (34.624, 23.623, -3.023), (0.0, 0.0)
+    start = (34.624, 23.623, -3.023)
     a = math.radians(bearing_deg)
-    person = Obstacles.from_points([[pose[0] + 1.17 * math.cos(a),
-                                     pose[1] + 1.17 * math.sin(a)]], radii=0.3, agility=1.3)
-    events: list[str] = []
-    for k in range(600):
-        cmd = fp.step(pose, vel, person, t=k * 0.1)
-        events += list(cmd.decision.events)
-        vel = (cmd.v, cmd.w)
-        pose = arc_pose(*pose, cmd.v, cmd.w, 0.1)
-        if fp.mode == "arrived":
-            break
+    person = Obstacles.from_points([[start[0] + 1.17 * math.cos(a),
+                                     start[1] + 1.17 * math.sin(a)]], radii=0.3, agility=1.3)
+    pose, events, _ = _drive(fp, start, 60.0, lambda t, p: person)
     assert fp.mode == "arrived", (pose, events)
     assert not any(e.startswith("stuck") for e in events), events
     assert any(e.startswith("inside the margin by a wall") for e in events), events
@@ -459,26 +447,17 @@ def test_an_agv_at_rest_at_the_margin_of_a_pallet_backs_out_and_drives_on(
     # towards its target closed in on the corner by a hair, standing kept the gap (the
     # distance term is normalised over the candidates), and it stood 121 s. The scene as it
     # was: the pallet's outline as sensed, the AGV's pose, its goal.
-    from planner.kinematics import arc_pose
-
     fp = _factory_planner((58.0, 7.75))
     pallet = _pallet_outline(56.479, 11.106, 57.679, 11.906)
     rows = pallet.packed()
-    pose, vel = (55.8296, 10.9818, heading), (0.0, 0.0)
+
+    def gap(p: Pose) -> float:
+        return float(np.min(np.hypot(rows[:, 0] - p[0], rows[:, 1] - p[1]) - rows[:, 4]))
+
+    start = (55.8296, 10.9818, heading)
     guard = fp.config.dwa.guard_radius
-    assert guard <= float(np.min(np.hypot(rows[:, 0] - pose[0], rows[:, 1] - pose[1])
-                                 - rows[:, 4])) < guard + 0.02
-    events: list[str] = []
-    closest = math.inf
-    for k in range(600):
-        cmd = fp.step(pose, vel, pallet, t=k * 0.1)
-        events += list(cmd.decision.events)
-        vel = (cmd.v, cmd.w)
-        pose = arc_pose(*pose, cmd.v, cmd.w, 0.1)
-        closest = min(closest, float(np.min(np.hypot(rows[:, 0] - pose[0],
-                                                     rows[:, 1] - pose[1]) - rows[:, 4])))
-        if fp.mode == "arrived":
-            break
+    assert guard <= gap(start) < guard + 0.02
+    pose, events, closest = _drive(fp, start, 60.0, lambda t, p: pallet, gap)
     assert fp.mode == "arrived", (pose, events)
     assert not any(e.startswith("stuck") for e in events), events
     assert closest > fp.config.dwa.robot_radius   # it never touched the pallet
@@ -492,23 +471,15 @@ def test_an_agv_at_its_margin_from_a_person_at_rest_it_passes_abeam_drives_on(
     # person after another) abeam, the AGV at its margin from them (0.15 m between the
     # footprints), the person 0.006 rad ahead of square: the people cap, from the heading
     # of the moment, held it still, and the target's bearing was no better.
-    from planner.kinematics import arc_pose
-
     fp = _factory_planner((50.0, 25.25))
     person_xy = (51.0, 16.5)
     person = Obstacles.from_points([person_xy], radii=0.4, agility=1.3)
-    pose, vel = (51.456, 15.554, heading), (0.0, 0.0)
-    start_gap = math.hypot(pose[0] - person_xy[0], pose[1] - person_xy[1])
-    events: list[str] = []
-    closest = math.inf
-    for k in range(600):
-        cmd = fp.step(pose, vel, person, t=k * 0.1)
-        events += list(cmd.decision.events)
-        vel = (cmd.v, cmd.w)
-        pose = arc_pose(*pose, cmd.v, cmd.w, 0.1)
-        closest = min(closest, math.hypot(pose[0] - person_xy[0], pose[1] - person_xy[1]))
-        if fp.mode == "arrived":
-            break
+
+    def gap(p: Pose) -> float:
+        return math.hypot(p[0] - person_xy[0], p[1] - person_xy[1])
+
+    start = (51.456, 15.554, heading)
+    pose, events, closest = _drive(fp, start, 60.0, lambda t, p: person, gap)
     assert fp.mode == "arrived", (pose, events)
     assert not any(e.startswith("stuck") for e in events), events
-    assert closest >= start_gap - 0.01   # it never closed in on the person
+    assert closest >= gap(start) - 0.01   # it never closed in on the person
