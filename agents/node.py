@@ -54,7 +54,6 @@ from agents.traffic import REFUGE_ACTION, TrafficAgent, TrafficMap, refuge_handl
 from agents.traffic_link import LinkConfig, TrafficLink, lockstep_due
 from agents.vehicle import LockstepTick, Vehicle, VehicleCommand, VehicleReading
 from fleet.kinds import StationKind
-from fleet.order_factory import OrderFactory
 from fleet.protocol import (
     ErrorType,
     HeaderCounter,
@@ -66,10 +65,12 @@ from fleet.protocol import (
     State,
     Subtopic,
     Visualization,
+    Waypoint,
     agv_position,
     agv_topic,
     agv_topic_pattern,
     build_connection,
+    build_order,
     build_visualization,
     parse_agv_topic,
     printing_factory_factsheet,
@@ -497,8 +498,12 @@ def warm_up(site: Site, serial: str, *, fleet_size: int | None = None, steps: in
     spots = sorted(site.stations_of(StationKind.PARKING),
                    key=lambda s: -((s.pose.x - x) ** 2 + (s.pose.y - y) ** 2))
     if spots:
-        factory = OrderFactory(site, manufacturer="warm-up", timestamp=site_timestamp)
-        ctl.on_order(factory.park_order(serial, spots[0], start=(x, y, th), at=0.0), 0.0)
+        spot = spots[0].pose
+        header = HeaderCounter().header("warm-up", serial, Subtopic.ORDER, site_timestamp(0.0))
+        order = build_order(header, order_id="warm-up", map_id=site.name, waypoints=[
+            Waypoint(node_id="warm-up:start", x=x, y=y, theta=None),
+            Waypoint(node_id=spots[0].name, x=spot.x, y=spot.y, theta=spot.theta)])
+        ctl.on_order(order, 0.0)
     for k in range(steps):
         ctl.step(0.1 * (k + 1), Observation((x, y, th), (0.0, 0.0), Sensed.none()))
     if traffic:

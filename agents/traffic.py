@@ -7,12 +7,12 @@ Each :class:`TrafficAgent` looks a few metres ahead along its own path, every
 
 - **Zones.** The zones its path enters next (a *chain*: zones with less than
   ``chain_gap_m`` between them) are asked for all at once from the zone
-  manager (:class:`fleet.traffic.ZoneManager`). Without the lease it stops
+  manager (:class:`fleet.dispatch.traffic.ZoneManager`). Without the lease it stops
   before the first zone of the chain; zones it has left are given back.
 - **Conflicts.** Another AGV's path coming within both footprints plus
   ``gap_m`` of its own, at a place too narrow for the two to pass (and not
   simply one following the other), is a conflict. Rank decides it once, at its
-  onset, for both sides alike (:func:`fleet.traffic.rank_key`: job priority,
+  onset, for both sides alike (:func:`fleet.traffic_rules.rank_key`: job priority,
   then the AGV that has waited longest, then id): the lower one yields. A
   yielding AGV that stands clear of the winner's path waits where it is
   (stopping short of the conflict); one that stands in the winner's way
@@ -33,11 +33,11 @@ agent node in lockstep), so that they agree to the bit:
    back and the chain it asks for. They depend only on the AGV's own state at the
    period's start, never on the others' decisions of the period.
 2. The zone manager serves every AGV's ops in the fleet's order
-   (:meth:`fleet.traffic.FleetTraffic.serve`) and answers each with granted or not and
+   (:meth:`fleet.dispatch.traffic.FleetTraffic.serve`) and answers each with granted or not and
    the AGV's priority (the dispatcher's, that of the job it drives).
 3. :meth:`TrafficAgent.begin` with that priority: the intent every AGV shares.
 4. :meth:`TrafficAgent.update` with every intent and the lease answer: the decision; then
-   the report of whom it waits for (:meth:`fleet.traffic.FleetTraffic.report`).
+   the report of whom it waits for (:meth:`fleet.dispatch.traffic.FleetTraffic.report`).
 
 Without an answer from outside, :meth:`TrafficAgent.update` serves its ops itself through
 its :class:`LeaseClient` (a zone manager in process, or a remote one that answers later:
@@ -63,7 +63,7 @@ from agents.traffic_kernel import closest_approach, far_from_polyline, polyline_
 from fleet.polygon_kernel import points_in_polygon
 from fleet.protocol.vda5050 import Action, ActionStatus
 from fleet.site import Site
-from fleet.traffic import Rank, ZoneGeometry, rank_key
+from fleet.traffic_rules import Rank, ZoneGeometry, rank_key
 from planner.distance_field import distance_field
 from planner.grid import GridMap
 
@@ -175,7 +175,7 @@ class Intent:
 
     ``path`` (K, 2) m starts at the AGV and runs ``lookahead_m`` along its plan
     (empty: it drives nowhere), ``route`` the same for ``route_m`` (what a
-    yielding AGV keeps clear of); ``rank`` as :func:`fleet.traffic.rank_key`;
+    yielding AGV keeps clear of); ``rank`` as :func:`fleet.traffic_rules.rank_key`;
     ``active`` whether it has an order to drive; ``no_refuge`` that it must
     yield but cannot clear the way.
     """

@@ -55,7 +55,7 @@ from fleet.protocol.traffic import (
     traffic_waits_key,
 )
 from fleet.runtime.inbox import WireSubscriber, subscribe_wire
-from fleet.traffic import Rank, rank_key
+from fleet.traffic_rules import Rank, rank_key
 
 __all__ = [
     "IntentBoard",

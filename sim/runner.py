@@ -54,13 +54,13 @@ from agents.traffic import (
     TrafficMap,
     refuge_handler,
 )
-from fleet.assignment import Policy
-from fleet.dispatcher import Dispatcher, DispatcherConfig, Outgoing
+from fleet.dispatch.assignment import Policy
+from fleet.dispatch.dispatcher import Dispatcher, DispatcherConfig, Outgoing
+from fleet.dispatch.store import JobStore
 from fleet.errors import JobRejected
 from fleet.kinds import StationKind
 from fleet.protocol.vda5050 import Order
 from fleet.site import Site
-from fleet.store import JobStore
 from fleet.telemetry.frames import FleetEvent, SiteView, TelemetryFrame
 from sim.kpi import Kpis
 from sim.lockstep import FleetLedger, RunLabels, release_spec, traffic_extra

@@ -1,7 +1,7 @@
 """Telemetry frames from a simulated run: the world's objects and the agents' views.
 
 Plain data only (:mod:`fleet.telemetry.frames`); the recorder that turns them
-into Rerun log calls lives at the edge, in :mod:`fleet.telemetry.rerun_log`.
+into Rerun log calls lives at the edge, in :mod:`fleet.viewer.rerun_log`.
 
 :class:`FrameBuilder` keeps what it needs between two frames, so that a frame
 costs little when nothing but the poses changed: the open jobs and the job
@@ -17,9 +17,9 @@ from collections.abc import Iterable, Mapping
 
 from agents.controller import AgentController
 from agents.traffic import TrafficAgent
+from fleet.dispatch.store import JobStore
 from fleet.jobs import JobState
 from fleet.site import Site
-from fleet.store import JobStore
 from fleet.telemetry.frames import (
     FleetEvent,
     JobLine,

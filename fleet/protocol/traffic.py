@@ -1,7 +1,7 @@
 """Traffic coordination on the wire: the agents' intents, zone leases, wait-for reports.
 
 The in-process simulator hands these between the agents' traffic layers
-(:mod:`agents.traffic`) and the dispatcher's traffic desk (:mod:`fleet.traffic`) as
+(:mod:`agents.traffic`) and the dispatcher's traffic desk (:mod:`fleet.dispatch.traffic`) as
 objects; over zenoh they are these :class:`~fleet.protocol.wire.ApiModel` messages (strict,
 frozen, unknown fields and NaN refused; floats written in their shortest exact form, so
 that a path survives the trip bit for bit, which the lockstep's determinism relies on).
@@ -77,7 +77,7 @@ class TrafficIntent(ApiModel):
     ``radius``: its footprint (m). ``path`` and ``route``: flattened (x0, y0, x1, y1, ...) m,
     the first metres of its plan (empty: it drives nowhere). ``priority`` and
     ``waiting_since`` (s; None: not waiting) make its rank with its serial number
-    (:func:`fleet.traffic.rank_key`). ``active``: it has an order to drive. ``yielding_to``:
+    (:func:`fleet.traffic_rules.rank_key`). ``active``: it has an order to drive. ``yielding_to``:
     the AGV it gives way to; ``no_refuge``: it must yield but cannot clear the way.
     """
 

@@ -1,4 +1,4 @@
-"""Fleet telemetry: plain frames (no rerun) and the Rerun recorder and bridge that log them.
+"""Fleet telemetry as plain data: frames, events and the site view (no rerun here).
 
-Only :mod:`fleet.telemetry.rerun_log` (and modules built on it) import rerun.
+The Rerun recorder and bridge that log them are :mod:`fleet.viewer`.
 """

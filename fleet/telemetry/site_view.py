@@ -1,7 +1,7 @@
 """The static picture of a site (map, stations, walkways, zones) for a recorder; free of rerun.
 
 Shared by the simulator's recorder (:mod:`sim.telemetry`) and the zenoh bridge
-(:mod:`fleet.telemetry.bridge`), which both start from a :class:`fleet.site.Site`.
+(:mod:`fleet.viewer.bridge`), which both start from a :class:`fleet.site.Site`.
 
 Example: ``recorder.log_site(site_view_of(load_site("printing-factory")))``.
 """

@@ -20,8 +20,8 @@ from types import TracebackType
 
 import zenoh
 
+from agvfleet.launch import AGVFLEET
 from fleet.jobs import JobState
-from fleet.launch import AGVFLEET
 from fleet.protocol import JobStatus, JobSubmit, JobSubmitReply, jobs_status_pattern
 from fleet.protocol import jobs_submit_key as submit_key
 from fleet.runtime.api import query_api
@@ -38,7 +38,7 @@ READY_S = 120.0
 
 def agvfleet(procs: ProcessPool, name: str, *args: str, ready: str | None = None,
              ready_timeout_s: float = READY_S) -> ManagedProcess:
-    """Start ``agvfleet ARGS`` (the console command, not ``-m fleet.cli``: see AGVFLEET)."""
+    """Start ``agvfleet ARGS`` (the console command, not ``-m agvfleet.cli``: see AGVFLEET)."""
     return procs.start(name, [*AGVFLEET, *args], ready=ready, ready_timeout_s=ready_timeout_s)
 
 

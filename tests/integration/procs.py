@@ -1,6 +1,6 @@
 """Real processes for integration tests: start, wait until ready, stop, and keep their logs.
 
-A :class:`ManagedProcess` is a :class:`fleet.launch.Launched` (its own process group, dies
+A :class:`ManagedProcess` is a :class:`agvfleet.launch.Launched` (its own process group, dies
 with the test process, stdout and stderr to one log file, stopped with SIGTERM, then SIGKILL
 after a bound, no child left behind) with what tests need besides: the match a wait found,
 a hard kill, and a failure message with the log. All waits are bounded.
@@ -15,7 +15,7 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
-from fleet.launch import STOP_TIMEOUT_S, Launched, free_port, popen_in_own_group
+from agvfleet.launch import STOP_TIMEOUT_S, Launched, free_port, popen_in_own_group
 
 __all__ = [
     "READY_TIMEOUT_S",
@@ -117,7 +117,7 @@ class ProcessPool:
     def start_router(self, endpoint: str, *extra: str) -> ManagedProcess:
         """``agvfleet router --listen endpoint``, once it logs that it is ready."""
         return self.start_python(
-            "router", "fleet.cli", "router", "--listen", endpoint, *extra,
+            "router", "agvfleet.cli", "router", "--listen", endpoint, *extra,
             ready=r"ready: zenoh router",
         )
 

@@ -99,14 +99,14 @@ def test_router_stops_cleanly_on_a_signal(procs: ProcessPool, endpoint: str, sig
 
 def test_router_refuses_a_port_in_use(procs: ProcessPool, endpoint: str) -> None:
     procs.start_router(endpoint)
-    second = procs.start_python("router", "fleet.cli", "router", "--listen", endpoint)
+    second = procs.start_python("router", "agvfleet.cli", "router", "--listen", endpoint)
     assert second.popen.wait(PROMPT_S * 2) == 1
     assert f"could not start (listening on {endpoint})" in second.log_text()
     assert "Address already in use" in second.log_text()
 
 
 def test_router_refuses_a_network_address(procs: ProcessPool) -> None:
-    router = procs.start_python("router", "fleet.cli", "router", "--listen", "tcp/0.0.0.0:7447")
+    router = procs.start_python("router", "agvfleet.cli", "router", "--listen", "tcp/0.0.0.0:7447")
     assert router.popen.wait(PROMPT_S * 2) == 1
     assert "'tcp/0.0.0.0:7447' is not a loopback address" in router.log_text()
 

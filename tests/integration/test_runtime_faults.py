@@ -9,8 +9,8 @@ import signal
 import time
 from pathlib import Path
 
+from fleet.dispatch.store import JobStore
 from fleet.jobs import JobState
-from fleet.store import JobStore
 from fleet.transport import LivelinessWatch, wait_for_router
 from tests.integration.fleet import JobWatch, client, start_fleet, submit
 from tests.integration.procs import ProcessPool

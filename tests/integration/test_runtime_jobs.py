@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from fleet.cli import main
+from agvfleet.cli import main
 from tests.integration.fleet import SITE, agvfleet
 from tests.integration.procs import ProcessPool
 

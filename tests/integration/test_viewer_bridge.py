@@ -17,9 +17,9 @@ from fleet.protocol.vda5050 import Velocity
 from fleet.runtime.api import serve_api
 from fleet.runtime.simwire import SimClock, SimWorld, clock_key, kpis_key, world_key
 from fleet.site import Site, load_site
-from fleet.telemetry.bridge import BridgeConfig, FleetBridge
 from fleet.telemetry.frames import SiteView, TelemetryFrame
 from fleet.transport import undeclare
+from fleet.viewer.bridge import BridgeConfig, FleetBridge
 from tests.integration.fleet import SITE, client
 from tests.integration.procs import ProcessPool
 

@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 
 from fleet.site import load_site
-from fleet.telemetry.entities import AGV_FOOTPRINT, PEOPLE
-from fleet.telemetry.rrd_read import read_rrd
+from fleet.viewer.entities import AGV_FOOTPRINT, PEOPLE
+from fleet.viewer.rrd_read import read_rrd
 from planner.grid import OCCUPIED
 from tests.integration.fleet import READY_S, SITE, JobWatch, agvfleet, client, start_fleet, submit
 from tests.integration.procs import ProcessPool

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from fleet.cli import main
+from agvfleet.cli import main
 from fleet.site import load_site
 from sim.campaign import ShiftSpec, load_shift, run_shift, shift_path, summarise
 from sim.runner import FleetRunner, RunConfig

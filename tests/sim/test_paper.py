@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fleet.cli import main
-from fleet.reports.paper import (
+from agvfleet.cli import main
+from agvfleet.reports.paper import (
     BarPanel,
     Disc,
     Line,
@@ -21,6 +21,7 @@ from fleet.reports.paper import (
     render_figure,
     write_markdown,
 )
+from agvfleet.reports.paper_study import run_all
 from planner.dwa import Obstacles
 from sim.paper.experiments import (
     paper_scenario,
@@ -36,7 +37,6 @@ from sim.paper.maps import (
     paper_map_b,
     random_map,
 )
-from sim.paper.run import run_all
 from sim.paper.world import Mover, Scenario, run_episode
 
 PNG = b"\x89PNG\r\n\x1a\n"

@@ -45,7 +45,7 @@ def test_the_reactive_baseline_runs_without_traffic_layer() -> None:
 
 def test_sim_command_prints_the_kpis_as_json() -> None:
     out = subprocess.run(
-        [sys.executable, "-m", "fleet.cli", "sim", "--agvs", "2", "--hours", "0.02",
+        [sys.executable, "-m", "agvfleet.cli", "sim", "--agvs", "2", "--hours", "0.02",
          "--seed", "5", "--json"], capture_output=True, text=True, timeout=600, check=True)
     k = json.loads(out.stdout)
     for key in ("jobs_completed", "collisions", "sim_seconds", "wall_seconds",
@@ -63,7 +63,7 @@ def test_sim_command_prints_the_kpis_as_json() -> None:
     (["no-such-site"], "no-such-site"),
 ])
 def test_sim_command_refuses_bad_input_in_one_line(args: list[str], message: str) -> None:
-    out = subprocess.run([sys.executable, "-m", "fleet.cli", "sim", *args],
+    out = subprocess.run([sys.executable, "-m", "agvfleet.cli", "sim", *args],
                          capture_output=True, text=True, timeout=120)
     assert out.returncode == 1
     assert message in out.stderr and "Traceback" not in out.stderr

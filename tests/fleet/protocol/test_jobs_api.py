@@ -11,6 +11,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from fleet.dispatch.store import JobStore
 from fleet.errors import IllegalTransitionError, JobRejected, RejectCode, UnknownJobError
 from fleet.jobs import Job, JobSpec, JobState, transition
 from fleet.protocol import (
@@ -27,7 +28,6 @@ from fleet.protocol import (
     ProtocolError,
     api_error,
 )
-from fleet.store import JobStore
 from tests.strategies import job_cancels, job_lists, job_submits
 
 REQUESTS: dict[str, tuple[type[Any], st.SearchStrategy[Any]]] = {

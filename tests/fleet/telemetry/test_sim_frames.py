@@ -7,9 +7,9 @@ from pathlib import Path
 
 import pytest
 
+from fleet.dispatch.store import JobStore
 from fleet.jobs import JobSpec, JobState, Load
 from fleet.site import load_site
-from fleet.store import JobStore
 from fleet.telemetry.frames import FleetEvent
 from sim.telemetry import FrameBuilder
 from sim.world import StepResult, World

@@ -131,7 +131,7 @@ def test_bad_rosters_are_refused(kwargs: dict[str, Any], why: str) -> None:
 
 
 def test_the_acl_command_prints_the_section(capsys: pytest.CaptureFixture[str]) -> None:
-    from fleet.cli import main
+    from agvfleet.cli import main
 
     status = main(["acl", "plant", "--manufacturer", "acme", "--agent", "agv-1",
                    "--agent", "agv-2", "--operator", "alice"])
@@ -144,7 +144,7 @@ def test_the_acl_command_prints_the_section(capsys: pytest.CaptureFixture[str]) 
 
 
 def test_the_acl_command_names_a_bad_roster(capsys: pytest.CaptureFixture[str]) -> None:
-    from fleet.cli import main
+    from agvfleet.cli import main
 
     assert main(["acl", "plant", "--manufacturer", "acme", "--agent", "agv/1"]) == 1
     assert "agvfleet acl: ACL roster: name 'agv/1' may hold only" in capsys.readouterr().err

@@ -1,0 +1,240 @@
+"""``agvfleet bench transport``: what the dispatcher service takes in, at what cost, how fast.
+
+From one run on loopback (router, dispatcher and a load generator as separate processes):
+
+- **ingest**: VDA 5050 states per second the dispatcher takes in (validated, fed to the
+  Dispatcher) while :mod:`agvfleet.bench.state_load` publishes ``--agvs`` x ``--rate`` of them,
+  and the share of one core the dispatcher process uses meanwhile (its user + system CPU
+  time from ``/proc``, over the wall time of the window). Goal: 100 AGVs x 10 Hz with under
+  half a core.
+- **submit -> order**: from just before a job-API submission leaves this process to the
+  arrival here of the order the dispatcher sends for it (a subscriber on every AGV's
+  order topic), p50 and p99, measured during the same window. Goal: p99 under 20 ms. The
+  dispatcher runs with ``--round-period 0`` so that a round may follow every submission
+  (the default 2 s period batches jobs on purpose, and would measure itself).
+
+The peer is the floor under the latency: a bare zenoh query round trip through the same
+router to a queryable that answers at once.
+
+    agvfleet bench transport                          # 100 AGVs x 10 Hz, 20 s window
+    agvfleet bench transport --agvs 50 --rate 20 --window 10
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TextIO
+
+import numpy as np
+import yaml
+import zenoh
+
+from agvfleet.bench.state_load import bench_serials
+from agvfleet.launch import Launcher, free_endpoint
+from fleet.protocol import JobSubmit, JobSubmitReply, Order, jobs_submit_key
+from fleet.runtime.api import query_api
+from fleet.runtime.inbox import subscribe_wire
+from fleet.runtime.process import node_session
+from fleet.runtime.simwire import DispatcherReport, report_key
+from fleet.site import SITES_DIR, load_site
+from fleet.transport import undeclare
+
+__all__ = ["add_arguments", "run"]
+
+P99_GOAL_MS = 20.0
+CORE_GOAL = 0.5
+# Jobs between stations of the bundled site, drawn in turn.
+_ROUTES = (("CUT-out", "FOLD-in"), ("FG1", "DOCK1"), ("RS3", "P3-feed"), ("BIND-out", "FG2"),
+           ("P1-delivery", "CUT-in"), ("FOLD-out", "BIND-in"))
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The benchmark's options."""
+    parser.add_argument("--agvs", type=int, default=100, help="simulated AGVs (default 100)")
+    parser.add_argument("--rate", type=float, default=10.0, help="states per AGV per s")
+    parser.add_argument("--window", type=float, default=20.0, help="measured wall seconds")
+    parser.add_argument("--warmup", type=float, default=4.0, help="wall seconds before it")
+    parser.add_argument("--jobs-every", type=float, default=0.2, metavar="S",
+                        help="one job submitted every S wall seconds in the window")
+
+
+def _bench_site(folder: Path, agvs: int) -> Path:
+    """The bundled site with ``agvs`` AGVs (ids of :func:`bench_serials`), written there.
+
+    They start on free cells at least 1.5 m apart, 0.7 m clear of any wall, scanning the map
+    row by row (no two AGVs may start at one place)."""
+    source = SITES_DIR / "printing-factory.yaml"
+    data = yaml.safe_load(source.read_text(encoding="utf-8"))
+    grid = load_site(source).grid
+    picked: list[tuple[float, float]] = []
+    for cy, cx in zip(*np.nonzero(~grid.blocked), strict=True):
+        if len(picked) == agvs:
+            break
+        x, y = grid.cell_to_world(int(cx), int(cy))
+        if grid.clearance_at(x, y) >= 0.7 and all(
+                (x - px) ** 2 + (y - py) ** 2 >= 1.5 ** 2 for px, py in picked):
+            picked.append((x, y))
+    data["name"] = "bench-transport"
+    data["map"] = str(SITES_DIR / data["map"])
+    data["fleet"]["agvs"] = [{"id": serial, "start": [x, y, 0.0]}
+                             for serial, (x, y) in zip(bench_serials(agvs), picked, strict=True)]
+    path = folder / "bench-transport.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
+    return path
+
+
+def _cpu_seconds(pid: int) -> float:
+    """User + system CPU time of a process and its threads so far, s (Linux /proc)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    ticks = os.sysconf("SC_CLK_TCK")
+    return (int(fields[11]) + int(fields[12])) / ticks
+
+
+class _Orders:
+    """When each job's first order arrives here (perf_counter s)."""
+
+    def __init__(self) -> None:
+        self.lock = threading.Lock()
+        self.arrived: dict[str, float] = {}
+
+    def on_order(self, key: str, order: Order) -> None:
+        now = time.perf_counter()
+        job_id = order.order_id.rsplit("-", 1)[0]
+        with self.lock:
+            self.arrived.setdefault(job_id, now)
+
+
+def _percentile(values: list[float], q: float) -> float:
+    return float(np.percentile(values, q)) if values else float("nan")
+
+
+def _query_floor(session: zenoh.Session, samples: int = 200) -> list[float]:
+    """Round trips (ms) of a bare query to a queryable in this process, via the router."""
+    def answer(query: zenoh.Query) -> None:
+        with query:
+            query.reply("bench/echo", b"{}")
+
+    queryable = session.declare_queryable("bench/echo", answer)
+    try:
+        times = []
+        for _ in range(samples):
+            t0 = time.perf_counter()
+            for _reply in session.get("bench/echo", timeout=2.0):
+                pass
+            times.append(1000 * (time.perf_counter() - t0))
+        return times
+    finally:
+        undeclare(queryable)
+
+
+def run(args: argparse.Namespace, out: TextIO = sys.stdout) -> int:
+    """Run the benchmark and print its figures and goals; exit status 0."""
+    with tempfile.TemporaryDirectory(prefix="agvfleet-bench-") as tmp:
+        folder = Path(tmp)
+        site = _bench_site(folder, args.agvs)
+        endpoint = free_endpoint()
+        with Launcher(folder / "logs") as launcher:
+            launcher.start("router", ["router", "--listen", endpoint],
+                           ready=r"ready: zenoh router")
+            dispatcher = launcher.start(
+                "dispatcher", ["dispatcher", str(site), "--clock", "wall", "--round-period", "0",
+                               "--store", str(folder / "jobs.db"), "--connect", endpoint],
+                ready=r"ready: dispatcher", ready_timeout_s=120.0)
+            duration = args.warmup + args.window + 5.0
+            load = subprocess.Popen(
+                [sys.executable, "-m", "agvfleet.bench.state_load", "--connect", endpoint,
+                 "--site", str(site), "--agvs", str(args.agvs), "--rate", str(args.rate),
+                 "--duration", str(duration)],
+                stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
+            try:
+                figures = _measure(args, endpoint, dispatcher.popen.pid)
+            finally:
+                load.terminate()
+                load.wait(30)
+    _report(args, figures, out)
+    return 0
+
+
+@dataclass(frozen=True)
+class _Figures:
+    """What one run measured (rates per wall s, times in ms)."""
+
+    ingested_per_s: float
+    dropped: int
+    cpu_share: float
+    latencies_ms: list[float]
+    submitted: int
+    floor_ms: list[float]
+    wall_s: float
+
+
+def _measure(args: argparse.Namespace, endpoint: str, pid: int) -> _Figures:
+    orders = _Orders()
+    submitted: dict[str, float] = {}
+    with node_session(connect=[endpoint], config_file=None, name="bench") as session, \
+            subscribe_wire(session, "uagv/v2/*/*/order", Order, orders.on_order, name="bench"):
+        floor = _query_floor(session)
+        time.sleep(args.warmup)
+        site = "bench-transport"
+        first: DispatcherReport = query_api(session, report_key(site), DispatcherReport)
+        cpu0, wall0 = _cpu_seconds(pid), time.perf_counter()
+        k = 0
+        while time.perf_counter() - wall0 < args.window:
+            pickup, dropoff = _ROUTES[k % len(_ROUTES)]
+            job = JobSubmit.model_validate({"pickup": pickup, "dropoff": dropoff,
+                                            "client_id": f"bench-{k}",
+                                            "load": {"mass_kg": 300.0}})
+            t0 = time.perf_counter()
+            reply = query_api(session, jobs_submit_key(site), JobSubmitReply,
+                              payload=job.to_json(), timeout_s=5.0)
+            if reply.job_id is not None:
+                submitted[reply.job_id] = t0
+            k += 1
+            time.sleep(max(args.jobs_every - (time.perf_counter() - t0), 0.0))
+        cpu1, wall1 = _cpu_seconds(pid), time.perf_counter()
+        last: DispatcherReport = query_api(session, report_key(site), DispatcherReport)
+        time.sleep(0.5)  # the last orders on their way
+    with orders.lock:
+        latencies = [1000 * (orders.arrived[j] - t) for j, t in submitted.items()
+                     if j in orders.arrived]
+    wall = wall1 - wall0
+    return _Figures(ingested_per_s=(last.states_ingested - first.states_ingested) / wall,
+                    dropped=last.states_dropped - first.states_dropped,
+                    cpu_share=(cpu1 - cpu0) / wall, latencies_ms=latencies,
+                    submitted=len(submitted), floor_ms=floor, wall_s=wall)
+
+
+def _met(ok: bool) -> str:
+    return "met" if ok else "MISSED"
+
+
+def _report(args: argparse.Namespace, f: _Figures, out: TextIO) -> None:
+    lat, floor = f.latencies_ms, f.floor_ms
+    rate, share = f.ingested_per_s, f.cpu_share
+    offered = args.agvs * args.rate
+    p50, p99 = _percentile(lat, 50), _percentile(lat, 99)
+    f50, f99 = _percentile(floor, 50), _percentile(floor, 99)
+    print(f"bench transport: {args.agvs} AGVs x {args.rate:g} Hz of VDA 5050 states "
+          f"({offered:.0f} per s offered), {f.wall_s:.0f} s window, loopback", file=out)
+    print(f"  states ingested by the dispatcher  {rate:8.0f} per s  "
+          f"({rate / offered:.2f}x the offered load; {f.dropped} dropped)", file=out)
+    print(f"  dispatcher CPU                     {share:8.2f} core   "
+          f"goal < {CORE_GOAL} core at 100 x 10 Hz: "
+          f"{_met(share < CORE_GOAL and rate >= 0.95 * offered)}", file=out)
+    print(f"  submit -> order (n={len(lat)} of {f.submitted})  p50 {p50:6.2f} ms  "
+          f"p99 {p99:6.2f} ms   goal p99 < {P99_GOAL_MS:g} ms: {_met(p99 < P99_GOAL_MS)}",
+          file=out)
+    print(f"  peer: bare zenoh query round trip  p50 {f50:6.2f} ms  p99 {f99:6.2f} ms   "
+          f"(submit -> order is {p50 / f50:.1f}x it at p50)", file=out)
+    if lat:
+        print(f"  latency mean {statistics.fmean(lat):.2f} ms, max {max(lat):.2f} ms",
+              file=out)

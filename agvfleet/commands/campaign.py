@@ -1,0 +1,195 @@
+"""``agvfleet campaign``: does a site's layout, at each fleet size, carry the production plan?
+
+    agvfleet campaign --sizes 10,20,40 --seeds 1-10 --hours 8 --out campaign/
+    agvfleet campaign warehouse --sizes 20 --seeds 1,2 --hours 1 --check
+
+Runs one shift per fleet size and seed (:mod:`sim.campaign`), two or more at a time, and
+prints a table per fleet size: jobs released and done, collisions, stuck events (an AGV
+with a job and no progress for over 120 s), deadlocks resolved, yields, parking orders
+abandoned, the closest AGVs and people came, throughput, lead time and utilisation; then
+every stuck event and contact with where it happened. With ``--out`` each shift's record
+is kept as JSON, and a campaign run again with the same folder runs only the shifts it
+lacks. Exit status 0 when it ran; with ``--check``, 3 when a fleet size missed the bar
+(any collision or stuck event, or a job unaccounted for).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import tempfile
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from pathlib import Path
+from typing import TYPE_CHECKING, TextIO
+
+from agvfleet.cli import UserError
+from fleet.site import load_site
+
+if TYPE_CHECKING:
+    from collections.abc import Mapping
+
+    from sim.campaign import ShiftRecord, SizeSummary
+
+__all__ = ["parse_seeds", "register", "run"]
+
+# the exit status of a campaign that ran and missed the bar (with --check)
+BAR_MISSED = 3
+
+
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Add the ``campaign`` sub-command."""
+    p = sub.add_parser("campaign", help="many seeded shifts per fleet size: does the site "
+                                        "carry its production plan?",
+                       description="Run one simulated shift per fleet size and seed and say, "
+                                   "per size, whether any had a collision or a stuck AGV.")
+    p.add_argument("site", nargs="?", default="printing-factory",
+                   help="a site file or a bundled site name (default: printing-factory)")
+    p.add_argument("--sizes", default="10,20,40",
+                   help="comma-separated fleet sizes (default 10,20,40)")
+    p.add_argument("--seeds", default="1-10",
+                   help="seeds: a range A-B and/or a comma-separated list (default 1-10)")
+    p.add_argument("--hours", type=float, default=8.0,
+                   help="simulated hours per shift (default 8)")
+    p.add_argument("--no-coordination", action="store_true",
+                   help="the purely reactive fleet (the baseline)")
+    p.add_argument("--demand-scale", type=float, default=None,
+                   help="multiply every job generator's rate by this (default: the site's)")
+    p.add_argument("--workers", type=int, default=os.cpu_count() or 1,
+                   help="shifts run at once (default: the number of cores)")
+    p.add_argument("--out", type=Path, default=None,
+                   help="keep each shift's record here as JSON; shifts already there are "
+                        "not run again (default: a temporary folder)")
+    p.add_argument("--check", action="store_true",
+                   help=f"exit with status {BAR_MISSED} when a fleet size misses the bar")
+    p.add_argument("--json", action="store_true",
+                   help="print every shift's record as one JSON list after the table")
+    p.set_defaults(func=run)
+
+
+def parse_seeds(text: str) -> list[int]:
+    """``1-10``, ``1,4,7`` or ``1-3,9``: the seeds, in order, each once."""
+    seeds: list[int] = []
+    for part in (p.strip() for p in text.split(",")):
+        try:
+            if "-" in part[1:]:
+                lo, hi = (int(v) for v in part.split("-", 1))
+                if hi < lo:
+                    raise UserError(f"--seeds: range {part!r} runs backwards")
+                seeds += range(lo, hi + 1)
+            else:
+                seeds.append(int(part))
+        except ValueError:
+            raise UserError(f"--seeds: {part!r} is not a seed or a range A-B") from None
+    return list(dict.fromkeys(seeds))
+
+
+def _sizes(text: str, available: int, site: str) -> list[int]:
+    try:
+        sizes = sorted({int(v) for v in text.split(",") if v.strip()})
+    except ValueError:
+        raise UserError(f"--sizes: {text!r} is not a comma-separated list of numbers") \
+            from None
+    if not sizes or sizes[0] < 1:
+        raise UserError(f"--sizes must be fleet sizes of at least 1, got {text!r}")
+    if sizes[-1] > available:
+        raise UserError(f"site {site!r} has {available} AGVs; --sizes {sizes[-1]} is too many")
+    return sizes
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the campaign's missing shifts, print the table; see the module docstring."""
+    from sim.campaign import ShiftSpec, load_shift, run_shift, shift_path, summarise
+
+    if not (math.isfinite(args.hours) and args.hours > 0):
+        raise UserError(f"--hours must be a positive number, got {args.hours}")
+    if args.workers < 1:
+        raise UserError(f"--workers must be at least 1, got {args.workers}")
+    if args.demand_scale is not None and not (math.isfinite(args.demand_scale)
+                                              and args.demand_scale > 0):
+        raise UserError(f"--demand-scale must be a positive number, got {args.demand_scale}")
+    site = load_site(args.site)          # a bad site fails here, before any shift runs
+    sizes = _sizes(args.sizes, len(site.agvs), site.name)
+    seeds = parse_seeds(args.seeds)
+    specs = [ShiftSpec(args.site, n, s, args.hours, not args.no_coordination,
+                       args.demand_scale) for n in sizes for s in seeds]
+    with tempfile.TemporaryDirectory(prefix="agvfleet-campaign-") as scratch:
+        folder = args.out if args.out is not None else Path(scratch)
+        folder.mkdir(parents=True, exist_ok=True)
+        records = {spec: load_shift(shift_path(folder, spec), spec) for spec in specs}
+        todo = [spec for spec, record in records.items() if record is None]
+        print(f"agvfleet campaign: {site.name}, {len(specs)} shifts of {args.hours:g} h "
+              f"({len(specs) - len(todo)} already in {folder}), {len(todo)} to run on "
+              f"{min(args.workers, max(len(todo), 1))} workers", file=sys.stderr)
+        with ProcessPoolExecutor(max_workers=args.workers) as pool:
+            running: dict[Future[ShiftRecord], ShiftSpec] = {
+                pool.submit(run_shift, spec): spec for spec in todo}
+            while running:
+                done, _ = wait(running, return_when=FIRST_COMPLETED)
+                for future in done:
+                    spec = running.pop(future)
+                    record = future.result()
+                    _write(shift_path(folder, spec), record)
+                    records[spec] = record
+                    print(f"  {spec.agvs} AGVs seed {spec.seed}: "
+                          f"{record['kpis']['stuck_events']} stuck, "
+                          f"{record['kpis']['collisions']} collisions",
+                          file=sys.stderr)
+    finished = [r for spec in specs if (r := records[spec]) is not None]
+    summaries = summarise(finished)
+    _print_table(site.name, args, summaries, sys.stdout)
+    _print_scenes(finished, sys.stdout)
+    if args.json:
+        print(json.dumps(finished, sort_keys=True))
+    missed = [n for n, s in summaries.items() if not s.meets_bar]
+    return BAR_MISSED if args.check and missed else 0
+
+
+def _write(path: Path, record: ShiftRecord) -> None:
+    """Write a record whole or not at all (a crash mid-write leaves no half file)."""
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(record, sort_keys=True), encoding="utf-8")
+    tmp.replace(path)
+
+
+def _print_table(site: str, args: argparse.Namespace, summaries: Mapping[int, SizeSummary],
+                 out: TextIO) -> None:
+    mode = "reactive (coordination off)" if args.no_coordination else "coordination on"
+    print(f"{site}, {args.hours:g} h shifts, {mode}, demand x"
+          f"{args.demand_scale if args.demand_scale is not None else 1:g}", file=out)
+    print(f"{'AGVs':>4} {'shifts':>6} {'released':>8} {'done':>6} {'acctd':>5} "
+          f"{'collis':>6} {'stuck':>5} {'dl res':>6} {'yields':>9} {'parking':>7} "
+          f"{'AGV gap':>7} {'person':>6} {'jobs/h':>6} {'lead s':>6} {'util':>5}  bar",
+          file=out)
+    for n, s in summaries.items():
+        print(f"{n:>4} {len(s.seeds):>6} {s.released:>8} {s.completed:>6} "
+              f"{'yes' if s.accounted else 'NO':>5} {s.collisions:>6} {s.stuck:>5} "
+              f"{s.deadlocks_resolved:>6} {f'{s.yields[0]}-{s.yields[1]}':>9} "
+              f"{s.parking_abandoned:>7} {s.min_agv_gap_m:>7.2f} {s.min_person_gap_m:>6.2f} "
+              f"{s.jobs_per_hour:>6.1f} {_figure(s.lead_time_s, 0):>6} {s.utilisation:>5.2f}  "
+              f"{'met' if s.meets_bar else 'MISSED'}", file=out)
+
+
+def _figure(value: float, digits: int) -> str:
+    """A number for the table, "-" where there is none (no job done: no lead time)."""
+    return f"{value:.{digits}f}" if math.isfinite(value) else "-"
+
+
+def _print_scenes(records: list[ShiftRecord], out: TextIO) -> None:
+    """Every stuck event and contact, with where it happened."""
+    lines = []
+    for record in records:
+        spec = record["spec"]
+        head = f"{spec['agvs']} AGVs seed {spec['seed']}"
+        for ev in record["events"]:
+            if ev["kind"] == "stuck":
+                lines.append(f"  {head}, t {ev['t']:.0f} s: {ev['text']}; at "
+                             f"{ev.get('pose')}, planner: {ev.get('planner')}")
+        for c in record["contacts"]:
+            lines.append(f"  {head}, t {c['t']:.1f} s: contact {c['kind']} {c['agv']} - "
+                         f"{c['other']} at ({c['x']}, {c['y']})")
+    if lines:
+        print("stuck events and contacts:", file=out)
+        print("\n".join(lines), file=out)

@@ -1,0 +1,120 @@
+"""``agvfleet dispatcher SITE``: the site's dispatcher as a zenoh service.
+
+    agvfleet dispatcher printing-factory         # wall clock, store ./printing-factory.jobs.db
+    agvfleet dispatcher printing-factory --clock sim --agvs 4 --store /tmp/jobs.db \\
+        --connect tcp/127.0.0.1:7448
+    agvfleet dispatcher printing-factory --config deploy/dispatcher.json5 --connect tls/...
+
+It logs ``ready: dispatcher ...`` once it serves and one line per event that matters, and
+stops cleanly on SIGINT or SIGTERM (token withdrawn, store closed). Restarted on the same
+store, it recovers every open job.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import math
+import os
+from pathlib import Path
+from typing import Any
+
+from agvfleet.cli import UserError
+from fleet.dispatch.assignment import Policy
+from fleet.dispatch.store import JobStore
+from fleet.protocol.wire import site_timestamp
+from fleet.runtime.api import query_api
+from fleet.runtime.clock import SiteClock
+from fleet.runtime.process import node_session, stop_on_signals
+from fleet.runtime.simwire import SimClock, clock_key
+from fleet.site import load_site
+from fleet.transport import DEFAULT_ENDPOINT, QueryError, configure_process_logging
+
+__all__ = ["add_connection_arguments", "register", "run", "site_argument"]
+
+log = logging.getLogger("agvfleet.commands.dispatcher")
+
+# How long a starting dispatcher asks a running world for its clock, s.
+_CLOCK_QUERY_S = 1.0
+
+
+def site_argument(parser: argparse.ArgumentParser) -> None:
+    """The positional SITE (a site file or a bundled site's name)."""
+    parser.add_argument("site", nargs="?", default=os.environ.get("AGVFLEET_SITE",
+                                                                  "printing-factory"),
+                        help="a site file or a bundled site name (default: $AGVFLEET_SITE "
+                             "or printing-factory)")
+
+
+def add_connection_arguments(parser: argparse.ArgumentParser) -> None:
+    """--connect, --config, --allow-remote and --log-level, as every node has them."""
+    parser.add_argument("--connect", action="append", metavar="ENDPOINT",
+                        help=f"the router's endpoint (repeatable; default {DEFAULT_ENDPOINT})")
+    parser.add_argument("--config", metavar="FILE",
+                        help="zenoh json5 client configuration (deploy/*.json5)")
+    parser.add_argument("--allow-remote", action="store_true",
+                        help="accept endpoints that are not loopback (a real site's network)")
+    parser.add_argument("--log-level", default="INFO", help="DEBUG, INFO, WARNING or ERROR")
+
+
+def register(sub: Any) -> None:
+    """Add the ``dispatcher`` sub-command."""
+    p = sub.add_parser("dispatcher", help="run the site's dispatcher as a zenoh service",
+                       description="Serve the job API, follow the agents' VDA 5050 states and "
+                                   "send them orders, over zenoh.")
+    site_argument(p)
+    p.add_argument("--store", type=Path, default=None,
+                   help="the SQLite job store (default: ./SITE.jobs.db)")
+    p.add_argument("--clock", choices=("wall", "sim"), default="wall",
+                   help="site time from the wall clock (a real site, default) or from the "
+                        "simulated world's clock topic")
+    p.add_argument("--agvs", type=int, default=None,
+                   help="the site's first N AGVs make the fleet (default: all of them)")
+    p.add_argument("--policy", choices=[q.value for q in Policy], default="hungarian")
+    p.add_argument("--round-period", type=float, default=None, metavar="S",
+                   help="least site time between two dispatch rounds (default 2 s)")
+    p.add_argument("--no-coordination", action="store_true",
+                   help="no traffic coordination (zone leases, deadlock resolution): the "
+                        "purely reactive fleet")
+    add_connection_arguments(p)
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Serve until SIGINT or SIGTERM."""
+    from fleet.dispatch.service import DispatcherService, ServiceConfig, build_dispatcher
+
+    configure_process_logging("dispatcher", args.log_level)
+    site = load_site(args.site)
+    if args.agvs is not None and not 1 <= args.agvs <= len(site.agvs):
+        raise UserError(f"--agvs must be 1..{len(site.agvs)} for site {site.name!r}, "
+                        f"got {args.agvs}")
+    if args.round_period is not None and not (math.isfinite(args.round_period)
+                                              and args.round_period >= 0):
+        raise UserError(f"--round-period must be >= 0 s, got {args.round_period}")
+    agvs = site.agvs[:args.agvs] if args.agvs is not None else site.agvs
+    store_path = args.store or Path(f"{site.name}.jobs.db")
+    with stop_on_signals("dispatcher") as stop, node_session(
+            connect=args.connect, config_file=args.config, name="dispatcher",
+            allow_remote=args.allow_remote) as session:
+        clock = SiteClock(args.clock)
+        if args.clock == "sim":
+            # A world already running (a restart): start at its time, not at 0.
+            try:
+                now = query_api(session, clock_key(site.name), SimClock,
+                                timeout_s=_CLOCK_QUERY_S)
+            except QueryError:
+                log.info("no world answers yet: the site clock starts at 0 s")
+            else:
+                clock.update(now)
+                log.info("the world is at tick %d (%.1f s, %s)", now.tick, now.t, now.mode)
+        with JobStore(store_path) as store:
+            dispatcher = build_dispatcher(site, store, agvs=agvs, policy=Policy(args.policy),
+                                          round_period_s=args.round_period,
+                                          coordination=not args.no_coordination,
+                                          start_time=clock.now(), timestamp=site_timestamp)
+            service = DispatcherService(session, dispatcher, clock,
+                                        config=ServiceConfig(site=site.name))
+            service.run(stop)
+    log.info("stopped")
+    return 0

@@ -1,0 +1,53 @@
+"""``agvfleet paper [--out DIR]``: reproduce Sang et al. (2024) and write the report.
+
+    agvfleet paper                         # REPORT.md and PNG figures in ./paper-report
+    agvfleet paper --out /tmp/p --maps 100 --seed 7
+
+Runs Table 1 (traditional vs improved A*), the DWA comparison of section 3.2,
+Table 3 (improved A* alone, improved DWA alone, fusion) and the random-map
+study (fusion vs traditional DWA), then writes ``DIR/REPORT.md`` with
+``fig6_astar.png``, ``fig7_dwa.png``, ``fig9_fusion.png`` and ``random_study.png``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from agvfleet.cli import UserError
+from agvfleet.reports.paper_study import run_all
+
+__all__ = ["register", "run"]
+
+
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Add the ``paper`` sub-command."""
+    p = sub.add_parser(
+        "paper", help="reproduce the paper's experiments and write a report",
+        description="Reproduce Sang et al. (2024), Appl. Sci. 14, 7551: improved A*, "
+                    "improved DWA and their fusion on paper-style 20 x 20 maps, then the "
+                    "fusion against traditional DWA on seeded random maps. Writes a Markdown "
+                    "report with PNG figures.")
+    p.add_argument("--out", type=Path, default=Path("paper-report"), metavar="DIR",
+                   help="where to write REPORT.md and the figures (default ./paper-report)")
+    p.add_argument("--maps", type=int, default=60, metavar="N",
+                   help="random maps per size, 20 x 20 and 50 x 50 (default 60, so 120 maps)")
+    p.add_argument("--seed", type=int, default=1, help="seed of the random-map study")
+    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the experiments and print the report's path."""
+    if args.maps < 1:
+        raise UserError(f"--maps must be at least 1, got {args.maps}")
+    if args.out.exists() and not args.out.is_dir():
+        raise UserError(f"--out {args.out} exists and is not a folder")
+    def say(msg: str) -> None:
+        if not args.quiet:
+            print(f"agvfleet paper: {msg}", file=sys.stderr)
+
+    report = run_all(args.out, maps_per_size=args.maps, seed=args.seed, progress=say)
+    print(report)
+    return 0

@@ -1,0 +1,121 @@
+"""``agvfleet router``: the site's zenoh router; ``agvfleet acl``: its access-control section.
+
+    agvfleet router                                   # tcp/127.0.0.1:7447
+    agvfleet router --listen tcp/127.0.0.1:7448
+    agvfleet router --config deploy/router.json5
+    agvfleet acl plant --manufacturer acme --agent agv-001 --agent agv-002 > acl.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import signal
+import sys
+import threading
+from types import FrameType
+from typing import Any
+
+from fleet.transport import (
+    DEFAULT_ENDPOINT,
+    SiteRoster,
+    configure_process_logging,
+    load_config_file,
+    make_config,
+    run_router,
+    site_access_control,
+)
+
+__all__ = ["register"]
+
+log = logging.getLogger("agvfleet.commands.router")
+
+
+def register(sub: Any) -> None:
+    """Add the ``router`` and ``acl`` sub-commands."""
+    router = sub.add_parser(
+        "router",
+        help="run the zenoh router every agvfleet process connects to",
+        description=(
+            "Run a zenoh router in this process. It listens on "
+            f"{DEFAULT_ENDPOINT} unless told otherwise, logs a line starting "
+            "'ready:' once it serves, and stops cleanly on SIGINT or SIGTERM."
+        ),
+    )
+    router.add_argument(
+        "--listen", action="append", metavar="ENDPOINT",
+        help=f"endpoint to listen on (repeatable; default {DEFAULT_ENDPOINT}, or the file's)",
+    )
+    router.add_argument(
+        "--config", metavar="FILE",
+        help="zenoh json5 configuration (deploy/router.json5); --listen overrides its endpoints",
+    )
+    router.add_argument(
+        "--allow-remote", action="store_true",
+        help="accept endpoints that are not loopback (a real site's network)",
+    )
+    router.add_argument("--log-level", default="INFO", help="DEBUG, INFO, WARNING or ERROR")
+    router.set_defaults(func=run)
+
+    acl = sub.add_parser(
+        "acl",
+        help="print the zenoh access_control section for a site's router",
+        description=(
+            "Print, as JSON, the access_control section of a router configuration: agents "
+            "publish only their own VDA 5050 topics and receive only their own orders; only "
+            "dispatchers publish orders; only operators query the job API."
+        ),
+    )
+    acl.add_argument("site", help="site name (the {site} of fleet/{site}/...)")
+    acl.add_argument("--manufacturer", required=True, help="VDA 5050 manufacturer of the AGVs")
+    acl.add_argument("--agent", action="append", default=[], metavar="SERIAL",
+                     help="an AGV serial number, also its user name / certificate CN")
+    acl.add_argument("--dispatcher", action="append", metavar="NAME")
+    acl.add_argument("--operator", action="append", metavar="NAME")
+    acl.add_argument("--viewer", action="append", metavar="NAME")
+    acl.add_argument("--identities", default="usernames",
+                     choices=("usernames", "cert_common_names", "both"),
+                     help="match names as usrpwd user names, TLS certificate CNs, or both")
+    acl.set_defaults(func=print_acl)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Serve until SIGINT or SIGTERM; exit status 0 after a clean stop."""
+    configure_process_logging("router", args.log_level)
+    if args.config:
+        config = load_config_file(args.config, listen=args.listen, allow_remote=args.allow_remote)
+    else:
+        config = make_config(
+            mode="router", listen=args.listen or [DEFAULT_ENDPOINT],
+            allow_remote=args.allow_remote,
+        )
+    stop = threading.Event()
+
+    def on_signal(signum: int, frame: FrameType | None) -> None:
+        log.info("stopping on %s", signal.Signals(signum).name)
+        stop.set()
+
+    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        run_router(config, stop)
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+    return 0
+
+
+def print_acl(args: argparse.Namespace) -> int:
+    """Print the access_control section for the roster given on the command line."""
+    roster = SiteRoster(
+        site=args.site,
+        manufacturer=args.manufacturer,
+        agents=tuple(args.agent),
+        dispatchers=tuple(args.dispatcher or ["dispatcher"]),
+        operators=tuple(args.operator or ["operator"]),
+        viewers=tuple(args.viewer or ["viewer"]),
+        identities=args.identities,
+    )
+    json.dump({"access_control": site_access_control(roster)}, sys.stdout, indent=2)
+    print()
+    return 0

@@ -1,0 +1,159 @@
+"""``agvfleet sim``: the whole fleet of a site in one process, in lockstep, and its KPIs.
+
+    agvfleet sim                                   # printing-factory, 8 AGVs, 1 h, seed 1
+    agvfleet sim printing-factory --agvs 20 --hours 8 --seed 3 --json
+    agvfleet sim --record run.rrd                  # also record for the Rerun viewer
+
+The command line is an edge of the system: it may import the simulator, which
+the dispatcher's own modules never do.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+from typing import TextIO
+
+from agvfleet.cli import UserError
+from fleet.dispatch.assignment import Policy
+from fleet.site import load_site
+
+__all__ = ["format_kpis", "register", "run"]
+
+
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Add the ``sim`` sub-command."""
+    p = sub.add_parser("sim", help="simulate a site's fleet in lockstep and print its KPIs",
+                       description="Run World + Dispatcher + one AgentController per AGV in one "
+                                   "process, in fixed steps, and print the KPIs.")
+    p.add_argument("site", nargs="?", default="printing-factory",
+                   help="a site file or a bundled site name (default: printing-factory)")
+    p.add_argument("--agvs", type=int, default=8, help="how many AGVs (the site's first N)")
+    p.add_argument("--hours", type=float, default=1.0, help="simulated hours (default 1)")
+    p.add_argument("--seed", type=int, default=1, help="the world's seed (default 1)")
+    p.add_argument("--policy", choices=[p.value for p in Policy], default="hungarian",
+                   help="assignment policy (default hungarian; greedy is the baseline)")
+    p.add_argument("--no-coordination", action="store_true",
+                   help="turn traffic coordination off: the purely reactive fleet")
+    p.add_argument("--demand-scale", type=float, default=None,
+                   help="multiply every job generator's rate by this")
+    p.add_argument("--store", type=Path, default=None,
+                   help="keep the job store in this SQLite file (default: a temporary one)")
+    p.add_argument("--record", type=Path, default=None, metavar="FILE.rrd",
+                   help="record the run for the Rerun viewer")
+    p.add_argument("--record-every", type=int, default=1, metavar="N",
+                   help="with --record: one frame every N ticks (default 1)")
+    p.add_argument("--json", action="store_true", help="print the KPIs as one JSON object")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the simulation; exit status 0 when it ran (the KPIs say how well)."""
+    from sim.runner import FleetRunner, RunConfig
+
+    if args.agvs < 1:
+        raise UserError(f"--agvs must be at least 1, got {args.agvs}")
+    if not (math.isfinite(args.hours) and args.hours > 0):
+        raise UserError(f"--hours must be a positive number, got {args.hours}")
+    if args.record_every < 1:
+        raise UserError(f"--record-every must be at least 1 tick, got {args.record_every}")
+    site = load_site(args.site)
+    if args.demand_scale is not None:
+        site = site.with_demand_scale(args.demand_scale)
+    if args.agvs > len(site.agvs):
+        raise UserError(f"site {site.name!r} has {len(site.agvs)} AGVs; --agvs {args.agvs} "
+                        "is too many")
+    config = RunConfig(agvs=args.agvs, hours=args.hours, seed=args.seed,
+                       policy=Policy(args.policy), store_path=args.store,
+                       coordination=not args.no_coordination, frame_every=args.record_every)
+    runner = FleetRunner(site, config)
+    progress = _Progress(sys.stderr) if sys.stderr.isatty() and not args.json else None
+    if args.record is not None:
+        from fleet.viewer.entities import recording_id_for
+        from fleet.viewer.rerun_log import FleetRecorder
+
+        # One id per scenario and seed: the same run is the same recording, another run
+        # of the site (more AGVs, another policy) is not merged with it in the viewer.
+        scenario = (f"{site.name}:{args.agvs}:{args.hours:g}h:{args.policy}:"
+                    f"{'reactive' if args.no_coordination else 'coordinated'}:"
+                    f"{site.spec.demand_scale:g}")
+        try:
+            with FleetRecorder(save=args.record, name=f"{site.name} seed {args.seed}",
+                               recording_id=recording_id_for(args.seed, scenario)) as recorder:
+                recorder.log_site(runner.site_view())
+                result = runner.run(progress=progress, frames=recorder.log_frame)
+        finally:
+            runner.close()   # run() closes its store itself; a refused sink must too
+    else:
+        result = runner.run(progress=progress)
+    if progress is not None:
+        progress.done()
+    kpis = result.kpis.as_dict()
+    if args.json:
+        kpis["trajectory_digest"] = result.trajectory_digest
+        print(json.dumps(kpis, sort_keys=True))
+    else:
+        print(format_kpis(kpis))
+    return 0
+
+
+class _Progress:
+    """A one-line progress bar on a terminal: simulated time, real-time factor."""
+
+    def __init__(self, stream: TextIO) -> None:
+        self.stream = stream
+        self.start = time.perf_counter()
+
+    def __call__(self, t: float, end: float) -> None:
+        frac = min(t / end, 1.0) if end > 0 else 1.0
+        wall = time.perf_counter() - self.start
+        bar = "#" * int(30 * frac)
+        rtf = t / wall if wall > 0 else 0.0
+        eta = (end - t) / rtf if rtf > 0 else math.inf
+        self.stream.write(f"\r[{bar:<30}] {t / 3600:5.2f}/{end / 3600:.2f} h  "
+                          f"{rtf:6.1f}x real time  eta {eta:5.0f} s ")
+        self.stream.flush()
+
+    def done(self) -> None:
+        self.stream.write("\n")
+        self.stream.flush()
+
+
+def format_kpis(k: dict[str, object]) -> str:
+    """The KPI table for a terminal."""
+    def num(key: str, fmt: str = "{:.1f}") -> str:
+        v = k.get(key)
+        return "-" if v is None else fmt.format(v)
+
+    kinds = k.get("collisions_by_kind") or {}
+    assert isinstance(kinds, dict)
+    rows = [
+        ("site", f"{k['site']} ({k['agvs']} AGVs, seed {k['seed']}, {k['policy']}, "
+                 f"coordination {'on' if k['coordination'] else 'off'})"),
+        ("simulated", f"{num('sim_seconds', '{:.0f}')} s in {num('wall_seconds')} s wall "
+                      f"({num('real_time_factor')}x real time)"),
+        ("jobs released", num("jobs_released", "{}")),
+        ("jobs completed", f"{num('jobs_completed', '{}')} ({num('completed_per_hour')} per h)"),
+        ("rejected / failed / cancelled", f"{k['jobs_rejected']} / {k['jobs_failed']} / "
+                                          f"{k['jobs_cancelled']}"),
+        ("backlog at end", f"{k['backlog']} {k['backlog_by_state'] or ''}"),
+        ("lead time mean / p95", f"{num('lead_time_mean_s')} / {num('lead_time_p95_s')} s"),
+        ("late jobs", num("late_jobs", "{}")),
+        ("AGV utilisation", f"{100 * float(k['utilisation']):.1f} %"),  # type: ignore[arg-type]
+        ("distance driven", f"{num('distance_m', '{:.0f}')} m"),
+        ("energy used / charged", f"{num('energy_wh', '{:.0f}')} / {num('charged_wh', '{:.0f}')}"
+                                  f" Wh ({k['charging_visits']} charger visits)"),
+        ("collisions", f"{k['collisions']} " + " ".join(f"{n}={c}" for n, c in kinds.items())),
+        ("min separation AGV-AGV / AGV-person",
+         f"{num('min_agv_separation_m', '{:.2f}')} / {num('min_person_separation_m', '{:.2f}')} m"),
+        ("stuck events", num("stuck_events", "{}")),
+        ("yields / deadlocks resolved / unresolved",
+         f"{k['yields']} / {k['deadlocks_resolved']} / {k['deadlocks_unresolved']}"),
+        ("every job accounted for", "yes" if k["accounted"] else "NO"),
+    ]
+    width = max(len(r[0]) for r in rows)
+    return "\n".join(f"{name:<{width}}  {value}" for name, value in rows)

@@ -1,0 +1,213 @@
+"""``agvfleet up SITE --agvs N``: the whole distributed fleet on this machine, then its KPIs.
+
+    agvfleet up printing-factory --agvs 3 --duration 300            # lockstep, seed 1
+    agvfleet up --agvs 8 --mode realtime --speedup 10 --duration 600 --json
+    agvfleet up --agvs 3 --no-coordination                          # the reactive baseline
+
+Starts, as separate processes on loopback (a free port unless ``--endpoint`` is given): the
+router, the dispatcher (``--clock sim``, a job store in a temporary folder unless
+``--store``), N agents and the world; prints a live summary every few seconds (to stderr);
+stops them all cleanly at the end or on Ctrl-C (world first, router last); and prints the
+KPIs: a table, or with ``--json`` one object with the fields of ``agvfleet sim --json``
+(plus ``trajectory_digest`` and ``mode``). Every process's log is kept in ``--log-dir``
+(a temporary folder unless given, removed at the end unless something failed).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import math
+import shutil
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+from typing import Any, TextIO
+
+from agvfleet.cli import UserError
+from agvfleet.commands.dispatcher import site_argument
+from agvfleet.launch import Launched, Launcher, LaunchError, free_endpoint
+from fleet.dispatch.assignment import Policy
+from fleet.protocol import JobStatus, Subtopic, agv_topic_pattern, jobs_status_pattern
+from fleet.runtime.inbox import subscribe_wire
+from fleet.runtime.process import node_session, stop_on_signals
+from fleet.runtime.simwire import SimClock, clock_key
+from fleet.runtime.tokens import TokenTracker
+from fleet.site import load_site
+from fleet.transport import check_endpoints
+
+__all__ = ["register", "run"]
+
+log = logging.getLogger("agvfleet.commands.up")
+
+# Bound on one process becoming ready, s (interpreter start and imports on a loaded box).
+_READY_S = 90.0
+# A live summary line every this many wall seconds.
+_SUMMARY_S = 5.0
+
+
+def register(sub: Any) -> None:
+    """Add the ``up`` sub-command."""
+    p = sub.add_parser("up", help="run router, dispatcher, agents and world as processes",
+                       description="Start the whole fleet as separate processes on loopback, "
+                                   "print a live summary, stop them all at the end or on "
+                                   "Ctrl-C, and print the KPIs.")
+    site_argument(p)
+    p.add_argument("--agvs", type=int, default=3, help="how many AGVs (the site's first N)")
+    p.add_argument("--duration", type=float, default=300.0, metavar="S",
+                   help="site seconds to simulate (default 300)")
+    p.add_argument("--seed", type=int, default=1, help="the world's seed (default 1)")
+    p.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
+    p.add_argument("--speedup", type=float, default=1.0,
+                   help="realtime: site seconds per wall second (default 1)")
+    p.add_argument("--policy", choices=[q.value for q in Policy], default="hungarian")
+    p.add_argument("--no-coordination", action="store_true",
+                   help="no traffic coordination: the purely reactive fleet (the baseline)")
+    p.add_argument("--endpoint", default=None,
+                   help="the router's endpoint (default: a free loopback port)")
+    p.add_argument("--store", type=Path, default=None, help="the dispatcher's job store")
+    p.add_argument("--log-dir", type=Path, default=None, help="keep every process's log here")
+    p.add_argument("--json", action="store_true", help="print the KPIs as one JSON object")
+    p.set_defaults(func=run)
+
+
+class _Summary:
+    """What the live summary shows, from the fleet's own topics."""
+
+    def __init__(self) -> None:
+        self.lock = threading.Lock()
+        self.t = 0.0
+        self.tick = 0
+        self.jobs: dict[str, str] = {}
+
+    def on_clock(self, key: str, clock: SimClock) -> None:
+        with self.lock:
+            self.t, self.tick = clock.t, clock.tick
+
+    def on_job(self, key: str, job: JobStatus) -> None:
+        with self.lock:
+            self.jobs[job.id] = job.state.value
+
+    def line(self, agents: int, total: int) -> str:
+        with self.lock:
+            counts: dict[str, int] = {}
+            for state in self.jobs.values():
+                counts[state] = counts.get(state, 0) + 1
+            t = self.t
+        jobs = ", ".join(f"{n} {s.lower()}" for s, n in sorted(counts.items())) or "none yet"
+        return f"[up] t = {t:7.1f} s  agents {agents}/{total}  jobs: {jobs}"
+
+
+def _check(args: argparse.Namespace, agv_count: int) -> None:
+    if not 1 <= args.agvs <= agv_count:
+        raise UserError(f"--agvs must be 1..{agv_count}, got {args.agvs}")
+    for name in ("duration", "speedup"):
+        value = getattr(args, name)
+        if not (math.isfinite(value) and value > 0):
+            raise UserError(f"--{name} must be a positive number, got {value}")
+    if args.endpoint is not None:
+        check_endpoints([args.endpoint], allow_remote=False, what="--endpoint")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the fleet; exit status 0 when the world finished and every process stopped."""
+    site = load_site(args.site)
+    _check(args, len(site.agvs))
+    endpoint = args.endpoint or free_endpoint()
+    scratch = Path(tempfile.mkdtemp(prefix="agvfleet-up-"))
+    log_dir = args.log_dir or scratch / "logs"
+    store = args.store or scratch / "jobs.db"
+    report = scratch / "kpis.json"
+    err = sys.stderr
+    ok = False
+    kpis: dict[str, Any] | None = None
+    try:
+        with stop_on_signals("up") as stop, Launcher(log_dir) as launcher:
+            kpis = _run_fleet(args, site.name, endpoint, store, report, launcher, stop, err)
+            ok = kpis is not None
+    except LaunchError as exc:
+        raise UserError(f"{exc}\n(logs in {log_dir})") from None
+    finally:
+        if ok and args.log_dir is None:
+            shutil.rmtree(scratch, ignore_errors=True)
+        elif not ok:
+            print(f"[up] logs kept in {log_dir}", file=err)
+    if kpis is None:
+        return 1
+    if args.json:
+        print(json.dumps(kpis, sort_keys=True))
+    else:
+        from agvfleet.commands.sim import format_kpis
+        print(format_kpis(kpis))
+    return 0
+
+
+def _run_fleet(args: argparse.Namespace, site: str, endpoint: str, store: Path, report: Path,
+               launcher: Launcher, stop: threading.Event, err: TextIO) -> dict[str, Any] | None:
+    connect = ["--connect", endpoint]
+    print(f"[up] router on {endpoint}; logs in {launcher.log_dir}", file=err)
+    launcher.start("router", ["router", "--listen", endpoint], ready=r"ready: zenoh router",
+                   ready_timeout_s=_READY_S)
+    fleet = ["--agvs", str(args.agvs), *(["--no-coordination"] if args.no_coordination
+                                          else [])]
+    launcher.start("dispatcher", ["dispatcher", args.site, "--clock", "sim", "--store",
+                                  str(store), "--policy", args.policy, *fleet, *connect],
+                   ready=r"ready: dispatcher", ready_timeout_s=_READY_S)
+    serials = [a.id for a in load_site(args.site).agvs[:args.agvs]]
+    agents = [launcher.start(f"agent-{s}", ["agent", "--serial", s, "--site", args.site,
+                                            *fleet, *connect]) for s in serials]
+    for agent in agents:
+        agent.wait_ready(r"ready: agent", timeout_s=_READY_S)
+    world = launcher.start("world", [
+        "world", args.site, *fleet, "--seed", str(args.seed), "--mode", args.mode,
+        "--speedup", str(args.speedup), "--duration", str(args.duration),
+        "--policy", args.policy, "--report", str(report), *connect])
+    # once ready it stops on SIGTERM with its KPIs; before that a signal would just kill it
+    world.wait_ready(r"ready: world", timeout_s=_READY_S)
+    print(f"[up] {len(agents)} agents, world in {args.mode}; running {args.duration:g} s of "
+          "site time", file=err)
+    finished = _watch(site, endpoint, launcher, world, len(agents), stop, err)
+    if not finished:
+        world.stop()
+    status = world.popen.wait(60)
+    if status != 0 or not report.is_file():
+        print(world.tail(), file=err)
+        return None
+    # the dispatcher before the agents: an agent that leaves at the end is not a loss
+    for name in ("dispatcher", *(a.name for a in agents), "router"):
+        next(p for p in launcher.processes if p.name == name).stop()
+    broken = [p for p in launcher.processes if p.popen.returncode not in (0, None)]
+    for process in broken:
+        print(f"[up] {process.name} ended with status {process.popen.returncode}\n"
+              f"{process.tail()}", file=err)
+    kpis: dict[str, Any] = json.loads(report.read_text(encoding="utf-8"))
+    return kpis
+
+
+def _watch(site: str, endpoint: str, launcher: Launcher, world: Launched, agents: int,
+           stop: threading.Event, err: TextIO) -> bool:
+    """Print the live summary until the world exits (True) or a stop is asked (False); a
+    process that dies meanwhile stops the run."""
+    summary = _Summary()
+    with node_session(connect=[endpoint], config_file=None, name="up") as session, \
+            subscribe_wire(session, clock_key(site), SimClock, summary.on_clock, name="up"), \
+            subscribe_wire(session, jobs_status_pattern(site), JobStatus, summary.on_job,
+                           name="up"), \
+            TokenTracker(session, agv_topic_pattern(Subtopic.CONNECTION)) as tokens:
+        next_line = time.monotonic() + _SUMMARY_S
+        while world.running:
+            if stop.wait(0.2):
+                print("[up] stopping: the world first, then the rest", file=err)
+                return False
+            dead = [p for p in launcher.failed() if p is not world]
+            if dead:
+                print(f"[up] {dead[0].name} died:\n{dead[0].tail()}", file=err)
+                return False
+            if time.monotonic() >= next_line:
+                next_line += _SUMMARY_S
+                print(summary.line(len(tokens.alive()), agents), file=err, flush=True)
+        print(summary.line(len(tokens.alive()), agents), file=err, flush=True)
+    return True

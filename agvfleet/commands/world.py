@@ -1,0 +1,95 @@
+"""``agvfleet world SITE``: the simulated vehicles, people and sensors of a site over zenoh.
+
+    agvfleet world printing-factory --agvs 3 --seed 1 --duration 300          # lockstep
+    agvfleet world printing-factory --agvs 8 --mode realtime --speedup 5 --report kpis.json
+
+It waits (bounded) for the dispatcher (``--clock sim``) and every agent, logs
+``ready: world ...``, runs for ``--duration`` site seconds, prints nothing but logs, and
+writes the KPIs (the fields of ``agvfleet sim --json``, plus the trajectory digest) to
+``--report`` if given. The command line is an edge of the system: it may import the
+simulator.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import math
+from pathlib import Path
+from typing import Any
+
+from agvfleet.cli import UserError
+from agvfleet.commands.dispatcher import add_connection_arguments, site_argument
+from fleet.dispatch.assignment import Policy
+from fleet.runtime.process import node_session, stop_on_signals
+from fleet.site import load_site
+from fleet.transport import configure_process_logging
+
+__all__ = ["register", "run"]
+
+log = logging.getLogger("agvfleet.commands.world")
+
+
+def register(sub: Any) -> None:
+    """Add the ``world`` sub-command."""
+    p = sub.add_parser("world", help="serve a site's simulated vehicles over zenoh",
+                       description="Simulate the site (vehicles, people, pallets, sensors, the "
+                                   "production plan) and serve it to the agents over zenoh, "
+                                   "in lockstep or in real time.")
+    site_argument(p)
+    p.add_argument("--agvs", type=int, default=8, help="how many AGVs (the site's first N)")
+    p.add_argument("--seed", type=int, default=1, help="the world's seed (default 1)")
+    p.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
+    p.add_argument("--speedup", type=float, default=1.0,
+                   help="realtime: site seconds per wall second (default 1)")
+    p.add_argument("--duration", type=float, default=3600.0, metavar="S",
+                   help="site seconds to simulate (default 3600)")
+    p.add_argument("--no-releases", action="store_true",
+                   help="do not submit the production plan's jobs")
+    p.add_argument("--policy", choices=[q.value for q in Policy], default="hungarian",
+                   help="the dispatcher's policy, for the KPI record")
+    p.add_argument("--no-coordination", action="store_true",
+                   help="the fleet runs without traffic coordination, for the KPI record")
+    p.add_argument("--agent-wait", type=float, default=30.0, metavar="S",
+                   help="lockstep: how long a tick waits for a live agent (default 30 s)")
+    p.add_argument("--start-timeout", type=float, default=60.0, metavar="S",
+                   help="how long to wait for the dispatcher and the agents (default 60 s)")
+    p.add_argument("--report", type=Path, default=None, metavar="FILE.json",
+                   help="write the KPIs there as one JSON object")
+    add_connection_arguments(p)
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the world; exit status 0 when the run finished."""
+    from sim.world_node import WorldNode, WorldNodeConfig
+
+    configure_process_logging("world", args.log_level)
+    site = load_site(args.site)
+    if not 1 <= args.agvs <= len(site.agvs):
+        raise UserError(f"--agvs must be 1..{len(site.agvs)} for site {site.name!r}, "
+                        f"got {args.agvs}")
+    for name in ("speedup", "duration", "agent_wait", "start_timeout"):
+        value = getattr(args, name)
+        if not (math.isfinite(value) and value > 0):
+            raise UserError(f"--{name.replace('_', '-')} must be a positive number, got {value}")
+    config = WorldNodeConfig(agvs=args.agvs, seed=args.seed, mode=args.mode,
+                             speedup=args.speedup, duration_s=args.duration,
+                             releases=not args.no_releases, agent_wait_s=args.agent_wait,
+                             start_timeout_s=args.start_timeout, policy=args.policy,
+                             coordination=not args.no_coordination)
+    with stop_on_signals("world") as stop, node_session(
+            connect=args.connect, config_file=args.config, name="world",
+            allow_remote=args.allow_remote) as session:
+        node = WorldNode(session, site, config)
+        kpis = node.run(stop)
+    if kpis is None:
+        log.info("stopped before the run began")
+        return 1
+    if args.report is not None:
+        record = {**kpis.as_dict(), "trajectory_digest": node.digest, "mode": args.mode}
+        args.report.write_text(json.dumps(record, sort_keys=True) + "\n", encoding="utf-8")
+        log.info("KPIs written to %s", args.report)
+    log.info("stopped")
+    return 0

@@ -1,0 +1,1 @@
+"""Developer tools: profilers run by hand, never by the runtime or the tests."""

@@ -1,0 +1,615 @@
+"""The dispatcher as a zenoh service (``agvfleet dispatcher SITE``).
+
+One :class:`DispatcherService` wraps one transport-free
+:class:`~fleet.dispatch.dispatcher.Dispatcher`:
+
+- it subscribes to every agent's VDA 5050 ``state`` (validated; a bad one is dropped with a
+  log line, so is a state older than the last one of that AGV) and ``connection`` messages,
+  and watches the agents' liveliness tokens on their ``connection`` topic: a token gone
+  (while this node itself has its router) is an agent lost;
+- it serves the job API on ``fleet/{site}/jobs/*`` (submit, cancel, list, and a job id for
+  its status) and ``fleet/{site}/dispatcher/report``, publishes each job's state on
+  ``fleet/{site}/jobs/{jobId}`` when it changes (after each call into the dispatcher: the
+  steps of one state report, say PICKING then TO_DROPOFF, come as the last of them),
+  sends the orders and instant actions of the outbox, and holds the token
+  ``fleet/{site}/dispatcher/alive``;
+- with traffic coordination on, it serves the agents' zone leases and takes their wait
+  reports (:class:`fleet.dispatch.traffic_service.TrafficDesk`: ``fleet/{site}/traffic/*/lease`` and
+  ``.../waits``), and breaks the deadlocks of the wait-for graph with ``goToRefuge``;
+- its clock is the wall clock, or the world's (``fleet/{site}/sim/clock``). In a lockstep
+  simulation it ticks only when the world's barrier says so (:meth:`_try_tick`); otherwise
+  every ``tick_period_s`` of wall time, and at once after a submission.
+
+zenoh calls back on its own threads; here every callback only parses and puts an item on
+one queue, and one worker (the thread that calls :meth:`run`) owns the Dispatcher and its
+SQLite store. Queries wait (bounded) for the worker's answer.
+
+Example::
+
+    with open_session(make_config(connect=[endpoint])) as session:
+        service = DispatcherService(session, build_dispatcher(site, store), SiteClock("wall"),
+                                    config=ServiceConfig(site=site.name))
+        service.run(stop_event)
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import math
+import queue
+import threading
+import time
+from collections.abc import Callable, Iterable, Mapping
+from concurrent.futures import Future
+from dataclasses import dataclass, field, replace
+from datetime import datetime
+from typing import Any, TypeVar
+
+import zenoh
+
+from fleet.dispatch.assignment import Policy
+from fleet.dispatch.dispatcher import Dispatcher, DispatcherConfig, Outgoing
+from fleet.dispatch.store import JobStore
+from fleet.dispatch.traffic_service import PendingLease, TrafficDesk
+from fleet.errors import JobRejected, UnknownJobError
+from fleet.jobs import JobState
+from fleet.protocol import (
+    JobCancel,
+    JobCancelReply,
+    JobList,
+    JobListReply,
+    JobStatus,
+    JobStatusReply,
+    JobSubmit,
+    JobSubmitReply,
+    ProtocolError,
+    Subtopic,
+    agv_topic,
+    agv_topic_pattern,
+    api_error,
+    dispatcher_alive_key,
+    job_key,
+    jobs_status_pattern,
+    parse_agv_topic,
+)
+from fleet.protocol.traffic import WaitReport
+from fleet.protocol.vda5050 import Connection, ConnectionState, Factsheet, State
+from fleet.protocol.wire import site_timestamp
+from fleet.runtime.api import serve_api
+from fleet.runtime.clock import SiteClock
+from fleet.runtime.inbox import subscribe_wire
+from fleet.runtime.simwire import (
+    Delivery,
+    DispatcherReport,
+    DispatcherReportRequest,
+    SimClock,
+    SimDispatched,
+    SimStepped,
+    clock_key,
+    dispatched_key,
+    report_key,
+    sim_dispatcher_key,
+    stepped_pattern,
+)
+from fleet.runtime.tokens import RouterLink, TokenTracker
+from fleet.site import AgvConfig, Site
+from fleet.transport import BadRequestError, undeclare
+
+__all__ = ["READY_MESSAGE", "DispatcherService", "ServiceConfig", "build_dispatcher"]
+
+log = logging.getLogger("fleet.dispatch.service")
+
+READY_MESSAGE = "ready: dispatcher"
+"""The start of the line logged once the service serves (supervisors wait for it)."""
+
+T = TypeVar("T")
+JSON = zenoh.Encoding.APPLICATION_JSON
+
+
+def build_dispatcher(site: Site, store: JobStore, *, agvs: Iterable[AgvConfig] | None = None,
+                     policy: Policy = Policy.HUNGARIAN, round_period_s: float | None = None,
+                     coordination: bool = True, start_time: float = 0.0,
+                     timestamp: Callable[[float], datetime] = site_timestamp) -> Dispatcher:
+    """The Dispatcher of a site as :class:`sim.runner.FleetRunner` builds it.
+
+    ``coordination``: traffic coordination (zone leases, deadlock resolution); off, the
+    purely reactive fleet (the agents then run without their traffic layer too).
+    """
+    config = DispatcherConfig(policy=policy, coordination=coordination)
+    if round_period_s is not None:
+        config = replace(config, round_period_s=round_period_s)
+    fleet = tuple(agvs) if agvs is not None else site.agvs
+    return Dispatcher(site, store, config=config, energy=site.energy, agvs=fleet,
+                      timestamp=timestamp, start_time=start_time)
+
+
+@dataclass(frozen=True)
+class ServiceConfig:
+    """How the service runs (wall seconds unless said otherwise).
+
+    site: the site's name (the ``{site}`` of the keys). manufacturer: of the AGVs' topics.
+    tick_period_s: wall time between two ticks when no lockstep world drives them.
+    lockstep_wait_s: how long a lockstep tick waits for a live agent's step and state (an
+        agent whose token is gone is not waited for; a live one may be compiling kernels).
+    loss_grace_s: how long a token must stay gone before its agent counts as lost.
+    reconnect_grace_s: and how long this node must have had its router by then (a router
+        that restarts takes every token away for a moment).
+    query_timeout_s: bound of a query's wait for the worker.
+    """
+
+    site: str
+    manufacturer: str = "agvfleet"
+    tick_period_s: float = 0.1
+    lockstep_wait_s: float = 30.0
+    loss_grace_s: float = 0.25
+    reconnect_grace_s: float = 3.0
+    query_timeout_s: float = 5.0
+    name: str = "dispatcher"
+
+
+@dataclass
+class _Tick:
+    """A lockstep tick the world announced and the dispatcher has not done yet."""
+
+    clock: SimClock
+    deadline: float  # monotonic s
+    waited_for: set[str] = field(default_factory=set)
+
+
+# How many states of one AGV are held for a lockstep tick (only the newest few can be named).
+_HELD_STATES = 8
+# Period of the worker's own chores (losses, deadlines), s.
+_CHORES_S = 0.02
+
+
+class DispatcherService:
+    """See the module docstring."""
+
+    def __init__(self, session: zenoh.Session, dispatcher: Dispatcher, clock: SiteClock, *,
+                 config: ServiceConfig) -> None:
+        self.session = session
+        self.dispatcher = dispatcher
+        self.clock = clock
+        self.config = config
+        self.name = config.name
+        self._queue: queue.SimpleQueue[tuple[str, Any]] = queue.SimpleQueue()
+        self._known = frozenset(dispatcher.agv_ids)
+        self._link = RouterLink(session)
+        self._tokens: TokenTracker | None = None
+        self._gone: dict[str, float] = {}
+        self._last_stamp: dict[str, tuple[datetime, int]] = {}
+        self._held: dict[str, dict[int, State]] = {}
+        self._stepped: dict[int, dict[str, SimStepped]] = {}
+        self._tick: _Tick | None = None
+        self._next_tick = 0.0
+        self._warned: set[str] = set()
+        self.desk = TrafficDesk(dispatcher, site=config.site, name=config.name)
+        self.states_ingested = 0
+        self.states_dropped = 0
+
+    # ================================================================= running
+    def run(self, stop: threading.Event) -> None:
+        """Serve until ``stop`` is set (the worker loop runs in the calling thread)."""
+        site, man = self.config.site, self.config.manufacturer
+        with contextlib.ExitStack() as stack:
+            enter = stack.enter_context
+            enter(subscribe_wire(self.session, agv_topic_pattern(Subtopic.STATE), State,
+                                 lambda k, m: self._put("state", m), name=self.name))
+            enter(subscribe_wire(self.session, agv_topic_pattern(Subtopic.CONNECTION),
+                                 Connection, lambda k, m: self._put("connection", m),
+                                 name=self.name))
+            enter(subscribe_wire(self.session, agv_topic_pattern(Subtopic.FACTSHEET),
+                                 Factsheet, self._on_factsheet, name=self.name))
+            if self.clock.kind == "sim":
+                enter(subscribe_wire(self.session, clock_key(site), SimClock,
+                                     lambda k, m: self._put("clock", m), name=self.name))
+                enter(subscribe_wire(self.session, stepped_pattern(site), SimStepped,
+                                     lambda k, m: self._put("stepped", m), name=self.name))
+            self._tokens = enter(TokenTracker(
+                self.session, agv_topic_pattern(Subtopic.CONNECTION),
+                on_change=lambda key, alive: self._put("token", (key, alive))))
+            enter(serve_api(self.session, jobs_status_pattern(site), self._jobs_query,
+                            name=self.name))
+            enter(serve_api(self.session, report_key(site), self._report_query,
+                            name=self.name))
+            if self.dispatcher.config.coordination:
+                enter(self.desk.serve_on(self.session, self._put))
+            token = self.session.liveliness().declare_token(dispatcher_alive_key(site))
+            stack.callback(undeclare, token)
+            if self.clock.kind == "sim":
+                # the world's barrier waits for this one: a wall-clock dispatcher has none
+                sim_token = self.session.liveliness().declare_token(sim_dispatcher_key(site))
+                stack.callback(undeclare, sim_token)
+            open_jobs = len(self.dispatcher.store.open_jobs())
+            log.info("%s for %s: %d AGVs of %s, %s clock, store %s, %d open job(s) recovered",
+                     READY_MESSAGE, site, len(self._known), man, self.clock.kind,
+                     self.dispatcher.store.path, open_jobs)
+            self._loop(stop)
+            log.info("stopping: %d states taken in, %d dropped", self.states_ingested,
+                     self.states_dropped)
+
+    def _put(self, kind: str, item: object) -> None:
+        self._queue.put((kind, item))
+
+    def _loop(self, stop: threading.Event) -> None:
+        handlers: dict[str, Callable[[Any], None]] = {
+            "state": self._on_state, "connection": self._on_connection,
+            "token": self._on_token, "clock": self._on_clock, "stepped": self._on_stepped,
+            "call": self._on_call, "lease": self._on_lease, "waits": self._on_waits,
+        }
+        last_chores = 0.0
+        while not stop.is_set():
+            try:
+                kind, item = self._queue.get(timeout=_CHORES_S)
+            except queue.Empty:
+                pass
+            else:
+                handlers[kind](item)
+                self._publish_job_changes()
+            now = time.monotonic()
+            if now - last_chores >= _CHORES_S:
+                last_chores = now
+                self._chores(now)
+
+    def _chores(self, now: float) -> None:
+        self._confirm_losses(now)
+        if self._tick is not None:
+            self._try_tick()
+        elif self._free_running() and now >= self._next_tick:
+            self._next_tick = now + self.config.tick_period_s
+            self._tick_now()
+        self._publish_job_changes()
+
+    def _free_running(self) -> bool:
+        """Whether the dispatcher ticks on its own (no lockstep world drives it)."""
+        return self.clock.kind == "wall" or self.clock.mode == "realtime"
+
+    def _call(self, fn: Callable[[], T]) -> T:
+        """Run ``fn`` on the worker and wait for its result (from a zenoh thread)."""
+        future: Future[T] = Future()
+        self._put("call", (fn, future))
+        return future.result(timeout=self.config.query_timeout_s)
+
+    def _on_call(self, item: tuple[Callable[[], Any], Future[Any]]) -> None:
+        fn, future = item
+        try:
+            future.set_result(fn())
+        except Exception as exc:
+            future.set_exception(exc)
+
+    # ================================================================== states
+    def _on_state(self, state: State) -> None:
+        serial = state.serial_number
+        if serial not in self._known:
+            self.states_dropped += 1
+            if serial not in self._warned:
+                self._warned.add(serial)
+                log.warning("%s: dropped states of %r, which is not an AGV of this fleet",
+                            self.name, serial)
+            return
+        stamp = (state.timestamp, state.header_id)
+        last = self._last_stamp.get(serial)
+        if last is not None and (stamp[0] < last[0] or stamp == last):
+            self.states_dropped += 1
+            log.warning("%s: dropped a state of %s out of order (headerId %d of %s after %d "
+                        "of %s)", self.name, serial, state.header_id, state.timestamp,
+                        last[1], last[0])
+            return
+        self._last_stamp[serial] = stamp
+        if self.clock.lockstep:
+            held = self._held.setdefault(serial, {})
+            held[state.header_id] = state
+            while len(held) > _HELD_STATES:
+                del held[next(iter(held))]
+            self._try_tick()
+            return
+        self.states_ingested += 1
+        self.dispatcher.on_state(state, at=self.clock.now())
+        self._flush()
+
+    def _on_factsheet(self, key: str, factsheet: Factsheet) -> None:
+        log.debug("%s: factsheet of %s", self.name, factsheet.serial_number)
+
+    # ========================================================= agents and tokens
+    def _serial_of(self, key: str) -> str | None:
+        try:
+            return parse_agv_topic(key).serial_number
+        except ProtocolError:
+            return None
+
+    def _agent_alive(self, serial: str) -> bool:
+        tokens = self._tokens
+        key = agv_topic(self.config.manufacturer, serial, Subtopic.CONNECTION)
+        return tokens is not None and tokens.is_alive(key)
+
+    def _agent_gone(self, serial: str) -> bool:
+        tokens = self._tokens
+        key = agv_topic(self.config.manufacturer, serial, Subtopic.CONNECTION)
+        return tokens is not None and tokens.gone(key)
+
+    def _on_token(self, item: tuple[str, bool]) -> None:
+        key, alive = item
+        serial = self._serial_of(key)
+        if serial is None or serial not in self._known:
+            return
+        if alive:
+            if self._gone.pop(serial, None) is not None:
+                log.info("%s: %s is back (liveliness token)", self.name, serial)
+            else:
+                log.info("%s: %s is connected", self.name, serial)
+        else:
+            self._gone.setdefault(serial, time.monotonic())
+        self._try_tick()
+
+    def _on_connection(self, message: Connection) -> None:
+        serial = message.serial_number
+        if serial not in self._known:
+            return
+        log.info("%s: %s reports %s", self.name, serial, message.connection_state.value)
+        if message.connection_state is not ConnectionState.ONLINE:
+            self._gone.setdefault(serial, time.monotonic())
+
+    def _confirm_losses(self, now: float) -> None:
+        """A token gone long enough, while this node has its router, is an agent lost."""
+        connected = self._link.connected_for()   # polled always, to see every break
+        if not self._gone:
+            return
+        for serial, since in list(self._gone.items()):
+            if self._agent_alive(serial):
+                del self._gone[serial]
+                continue
+            gone_for = now - since
+            if gone_for >= self.config.loss_grace_s and connected >= min(
+                    self.config.reconnect_grace_s, gone_for):
+                del self._gone[serial]
+                log.warning("%s: agent %s lost (no liveliness token for %.2f s)", self.name,
+                            serial, gone_for)
+                self.dispatcher.on_agent_lost(serial, at=self.clock.now())
+                self.desk.forget(serial)
+                self._flush()
+
+    # ================================================================= traffic
+    def _on_lease(self, pending: PendingLease) -> None:
+        self.desk.on_lease(pending, lockstep=self.clock.lockstep, now=self.clock.now())
+        self._try_tick()
+
+    def _on_waits(self, report: WaitReport) -> None:
+        self.desk.on_report(report, lockstep=self.clock.lockstep)
+        self._try_tick()
+
+    # ================================================================ lockstep
+    def _on_clock(self, clock: SimClock) -> None:
+        if not self.clock.update(clock):
+            log.warning("%s: dropped a clock going backwards (tick %d, %.3f s)", self.name,
+                        clock.tick, clock.t)
+            return
+        if clock.mode != "lockstep":
+            return
+        if self._tick is not None:
+            if clock.tick <= self._tick.clock.tick:
+                return                                   # the same tick again
+            self._do_tick(self._tick, late=True)
+        self._tick = _Tick(clock, time.monotonic() + self.config.lockstep_wait_s)
+        self._try_tick()
+
+    def _on_stepped(self, message: SimStepped) -> None:
+        current = self.clock.tick
+        if message.tick < current - 1:
+            log.warning("%s: dropped a stepped message of %s for old tick %d", self.name,
+                        message.serial, message.tick)
+            return
+        self._stepped.setdefault(message.tick, {})[message.serial] = message
+        self._try_tick()
+
+    def _try_tick(self) -> None:
+        """Do the pending lockstep tick once every live agent of its roster has stepped and
+        every state named is here, or once its wait is up."""
+        pending = self._tick
+        if pending is None:
+            return
+        clock = pending.clock
+        in_time = time.monotonic() < pending.deadline
+        # the tick's lease queries, in the fleet's order, once everyone has asked or stepped
+        self.desk.serve_tick(clock, self._stepped.get(clock.tick, {}), self._agent_gone,
+                             force=not in_time)
+        if clock.step_agents and in_time:
+            if not self.desk.reports_in(clock.tick, self._agent_gone):
+                return
+            stepped = self._stepped.get(clock.tick, {})
+            for serial in clock.roster:
+                if serial not in self._known:
+                    continue
+                got = stepped.get(serial)
+                if got is None:
+                    # the world's roster says it takes part: wait unless its token went away
+                    if not self._agent_gone(serial):
+                        return
+                    continue
+                if got.state_header_id is not None and \
+                        got.state_header_id not in self._held.get(serial, {}):
+                    return
+        self._do_tick(pending, late=False)
+
+    def _do_tick(self, pending: _Tick, *, late: bool) -> None:
+        clock = pending.clock
+        t = clock.t
+        stepped = self._stepped.pop(clock.tick, {})
+        # as in sim.runner: the traffic period (leases, then whom each waits for) comes
+        # before the agents' states and the dispatcher's tick
+        self.desk.finish_tick(clock, self._agent_gone)
+        for serial in clock.roster:
+            if serial not in self._known:
+                continue
+            got = stepped.get(serial)
+            if got is None:
+                if clock.step_agents:
+                    log.warning("%s: tick %d went on without %s (no step heard within %.1f s)",
+                                self.name, clock.tick, serial, self.config.lockstep_wait_s)
+                continue
+            if got.state_header_id is None:
+                continue
+            state = self._held.get(serial, {}).pop(got.state_header_id, None)
+            if state is None:
+                log.warning("%s: tick %d: the state %d of %s never came", self.name,
+                            clock.tick, got.state_header_id, serial)
+                continue
+            self.states_ingested += 1
+            self.dispatcher.on_state(state, at=t)
+            self._publish_job_changes()
+        if late:
+            log.warning("%s: tick %d was overtaken by the next one", self.name, clock.tick)
+        deliveries = self._send(self.dispatcher.tick(t))
+        self._publish_job_changes()
+        message = SimDispatched(tick=clock.tick, t=t, deliveries=deliveries)
+        self.session.put(dispatched_key(self.config.site), message.to_json(), encoding=JSON,
+                         congestion_control=zenoh.CongestionControl.BLOCK)
+        self.clock.finish_tick(clock)
+        self._tick = None
+        for old in [k for k in self._stepped if k <= clock.tick]:
+            del self._stepped[old]
+
+    # ============================================================ free running
+    def _tick_now(self) -> None:
+        self._send(self.dispatcher.tick(self.clock.now()))
+        self._publish_job_changes()
+
+    def _flush(self) -> None:
+        """After each call into the dispatcher: publish the jobs it changed, and send what it
+        queued (at once, unless in lockstep, where the next tick sends it and names it)."""
+        self._publish_job_changes()
+        if not self.clock.lockstep:
+            self._send(self.dispatcher.take_outgoing())
+
+    def _send(self, outgoing: list[Outgoing]) -> dict[str, tuple[Delivery, ...]]:
+        sent: dict[str, list[Delivery]] = {}
+        man = self.config.manufacturer
+        for out in outgoing:
+            key = agv_topic(man, out.serial, out.subtopic)
+            self.session.put(key, out.message.to_json(), encoding=JSON,
+                             congestion_control=zenoh.CongestionControl.BLOCK)
+            sent.setdefault(out.serial, []).append(
+                Delivery(subtopic="order" if out.subtopic is Subtopic.ORDER else "instantActions",
+                         header_id=out.message.header_id))
+            log.debug("%s: sent %s %d to %s", self.name, out.subtopic.value,
+                      out.message.header_id, out.serial)
+        return {serial: tuple(items) for serial, items in sent.items()}
+
+    def _publish_job_changes(self) -> None:
+        events = self.dispatcher.take_events()
+        changed = dict.fromkeys(e.job_id for e in events if e.job_id)
+        for job_id in changed:
+            assert job_id is not None
+            try:
+                job = self.dispatcher.store.get(job_id)
+            except UnknownJobError:
+                continue
+            self.session.put(job_key(self.config.site, job.id),
+                             JobStatus.from_job(job).to_json(), encoding=JSON,
+                             congestion_control=zenoh.CongestionControl.BLOCK)
+
+    # ================================================================== the API
+    def _jobs_query(self, key: str, payload: bytes, parameters: Mapping[str, str]) -> bytes:
+        what = key.rsplit("/", 1)[-1]
+        if what == "submit":
+            return self._submit(payload).to_json()
+        if what == "cancel":
+            return self._cancel(payload).to_json()
+        if what == "list":
+            return self._list(payload).to_json()
+        return self._status(what).to_json()
+
+    def _submit(self, payload: bytes) -> JobSubmitReply:
+        try:
+            request = JobSubmit.from_json(payload)
+        except ProtocolError as exc:
+            log.warning("%s: refused a submission: %s", self.name, exc)
+            return JobSubmitReply(error=api_error(exc))
+
+        def work() -> JobSubmitReply:
+            try:
+                submission = self.dispatcher.submit(request, at=self.clock.submit_time())
+            except JobRejected as exc:
+                log.info("%s: rejected a job %s -> %s: %s", self.name, request.pickup,
+                         request.dropoff, exc.reason)
+                return JobSubmitReply(error=api_error(exc))
+            if submission.duplicate:
+                log.info("%s: %s submitted again (client id %s)", self.name,
+                         submission.job.id, request.client_id)
+            self._publish_job_changes()
+            if self._free_running():
+                self._tick_now()                 # assign at once if a round is due
+            return JobSubmitReply(job_id=submission.job.id, duplicate=submission.duplicate)
+
+        return self._call(work)
+
+    def _cancel(self, payload: bytes) -> JobCancelReply:
+        try:
+            request = JobCancel.from_json(payload)
+        except ProtocolError as exc:
+            log.warning("%s: refused a cancellation: %s", self.name, exc)
+            return JobCancelReply(job_id="?", error=api_error(exc))
+
+        def work() -> JobCancelReply:
+            try:
+                job = self.dispatcher.cancel(request.job_id, at=self.clock.now())
+            except (JobRejected, UnknownJobError) as exc:
+                log.info("%s: did not cancel %s: %s", self.name, request.job_id, exc)
+                return JobCancelReply(job_id=request.job_id, error=api_error(exc))
+            self._flush()
+            return JobCancelReply(job_id=job.id, job=JobStatus.from_job(job))
+
+        return self._call(work)
+
+    def _list(self, payload: bytes) -> JobListReply:
+        try:
+            request = JobList.from_json(payload)
+        except ProtocolError as exc:
+            log.warning("%s: refused a job list: %s", self.name, exc)
+            return JobListReply(error=api_error(exc))
+
+        def work() -> JobListReply:
+            states = None if request.states is None else [JobState(s) for s in request.states]
+            jobs = self.dispatcher.store.jobs(states)
+            if request.agv is not None:
+                jobs = [j for j in jobs if j.assigned_agv == request.agv]
+            return JobListReply(jobs=tuple(JobStatus.from_job(j) for j in jobs[:request.limit]),
+                                total=len(jobs))
+
+        return self._call(work)
+
+    def _status(self, job_id: str) -> JobStatusReply:
+        def work() -> JobStatusReply:
+            try:
+                job = self.dispatcher.store.get(job_id)
+            except UnknownJobError as exc:
+                return JobStatusReply(error=api_error(exc))
+            return JobStatusReply(job=JobStatus.from_job(job))
+
+        if "*" in job_id or not job_id:
+            return JobStatusReply(error=api_error(UnknownJobError(job_id or "(empty)")))
+        return self._call(work)
+
+    def _counters(self) -> dict[str, int]:
+        """The dispatcher's counters, with its traffic desk's figures."""
+        return {**self.dispatcher.counters, **self.desk.counters()}
+
+    def _report_query(self, key: str, payload: bytes, parameters: Mapping[str, str]) -> bytes:
+        try:
+            request = (DispatcherReportRequest.from_json(payload) if payload.strip()
+                       else DispatcherReportRequest())
+        except ProtocolError as exc:
+            log.warning("%s: refused a report request: %s", self.name, exc)
+            raise BadRequestError(str(exc)) from exc
+
+        def work() -> DispatcherReport:
+            jobs = self.dispatcher.store.jobs()
+            page = jobs[request.offset:request.offset + request.limit]
+            t = self.clock.now()
+            return DispatcherReport(
+                t=t if math.isfinite(t) else 0.0, counters=self._counters(),
+                states_ingested=self.states_ingested, states_dropped=self.states_dropped,
+                jobs=tuple(JobStatus.from_job(j) for j in page), offset=request.offset,
+                total=len(jobs))
+
+        return self._call(work).to_json()
