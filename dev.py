@@ -2,7 +2,7 @@
 """Set-up and everyday commands for agvfleet, needing nothing but Python 3.11+.
 
     python3 dev.py run      # the main job on the bundled defaults
-    python3 dev.py test     # ruff, mypy and the test suite
+    python3 dev.py test     # ruff, mypy, the layer contract and the test suite
     python3 dev.py bench planner|dwa|sim|fleet|transport
     python3 dev.py agvfleet ARGS...   # any agvfleet command inside the project's venv
 
@@ -68,6 +68,7 @@ def main(argv: list[str]) -> int:
         for step in (
             [str(BIN / "ruff"), "check", "."],
             [str(BIN / "mypy")],
+            [str(BIN / "lint-imports")],
             [str(PYTHON), "-m", "pytest", "-n", "2", *rest],
         ):
             status = run(step)
