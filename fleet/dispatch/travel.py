@@ -8,10 +8,11 @@ question by a lookup; fields are computed on first use and kept.
 Travel time. A vehicle accelerating at ``a`` to a cruise speed ``v`` and
 braking at ``a`` covers ``d`` metres in ``d / v + v / a`` seconds when
 ``d >= v^2 / a``, and in ``2 sqrt(d / a)`` when it never reaches ``v``. The
-default cruise speed is 1.2 m/s, 0.6 x the paper's vmax of 2 m/s: AGVs
+default cruise speed is 1.2 m/s, 0.6 x an AGV's vmax of 2 m/s: AGVs
 slow down for the turns of a grid path (wmax 0.7 rad/s), in one-lane aisles,
 near people and other AGVs (DWA), so the mean speed over a route is well
-below vmax. The default acceleration is the paper's 0.4 m/s^2. Both are
+below vmax. The default acceleration is the AGVs' linear acceleration limit,
+0.4 m/s^2. Both are
 keyword arguments so that a site (or a calibration from the simulator) can
 set them.
 
@@ -52,7 +53,7 @@ Cell = tuple[int, int]
 _F64 = npt.NDArray[np.float64]
 
 DEFAULT_CRUISE_SPEED = 1.2   # m/s: 0.6 x vmax (2 m/s), for turns, narrow aisles and DWA
-DEFAULT_ACCELERATION = 0.4   # m/s^2: the paper's linear acceleration limit
+DEFAULT_ACCELERATION = 0.4   # m/s^2: the AGVs' linear acceleration limit
 
 
 class TravelModel(Protocol):
