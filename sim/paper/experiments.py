@@ -1,16 +1,18 @@
 """The paper's experiments and the random-map study, as plain functions returning rows.
 
+- :class:`Layout`: a map with its start and goal cells; :func:`layouts` the
+  reconstruction of the paper's map and the two paper-style maps.
 - :func:`table1`: traditional A* (8-connected, corners allowed, unsmoothed) against
-  improved A* (obstacle-rate weight, strict corners, smoothed) on the paper-style
-  maps: length, search time, nearest obstacle, turns, expansions.
+  improved A* (obstacle-rate weight, strict corners, smoothed) on each layout:
+  length, search time, nearest obstacle, turns, expansions and the cells expanded.
 - :func:`table_dwa`: classic against improved DWA, start to goal with no global
   path, among unknown static obstacles (section 3.2).
 - :func:`table3`: improved A* alone (a path follower that senses nothing),
   improved DWA alone and the fusion planner, with unknown static obstacles on
   the global path and one moving obstacle crossing it (Table 3); classic DWA as
   a fourth row.
-- :func:`random_study`: the fusion planner against classic DWA on seeded random
-  maps (20 x 20 and 50 x 50) with random unknown and moving obstacles.
+- :func:`random_study`: the fusion planner against improved and classic DWA on
+  seeded random maps (20 x 20 and 50 x 50) with random unknown and moving obstacles.
 
 Every function is deterministic for its seed. Timings (search time) are wall
 clock and vary from machine to machine; nothing else does.
@@ -27,21 +29,36 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from planner.astar import SearchWorkspace
+from planner.astar_kernel import N_POS, N_STAMP
 from planner.dwa import DwaConfig
 from planner.errors import PlannerError
 from planner.fusion import FusionPlanner
 from planner.global_planner import GlobalPlan, plan_path
 from planner.grid import GridMap
 from sim.paper.controllers import DwaController, FusionController
-from sim.paper.maps import PAPER_GOAL_CELL, PAPER_START_CELL, random_map
+from sim.paper.maps import (
+    PAPER_GOAL_CELL,
+    PAPER_START_CELL,
+    RECON_GOAL_CELL,
+    RECON_START_CELL,
+    paper_map_a,
+    paper_map_b,
+    paper_map_r,
+    random_map,
+)
 from sim.paper.world import Controller, Episode, Mover, Scenario, run_episode
 
 __all__ = [
     "RADIUS",
+    "RANDOM_CONTROLLERS",
+    "Layout",
     "PlanRow",
     "RunRow",
     "TrialRow",
     "dress",
+    "expanded_cells",
+    "layouts",
     "paper_scenario",
     "planned_path",
     "random_study",
@@ -53,6 +70,36 @@ __all__ = [
 #: footprint radius of the AGV in every experiment, m
 RADIUS = 0.3
 _TIME_REPEATS = 21
+#: the controllers of the random study, in the order they run on each map
+RANDOM_CONTROLLERS = ("fusion", "improved DWA", "traditional DWA")
+
+
+@dataclass(frozen=True, eq=False)
+class Layout:
+    """A map of the experiments with its start and goal cells (x, y).
+
+    ``reconstruction``: the map stands for the paper's own (its size, start-goal
+    distance and path lengths), not only for its style.
+    """
+
+    name: str
+    grid: GridMap
+    start: tuple[int, int] = PAPER_START_CELL
+    goal: tuple[int, int] = PAPER_GOAL_CELL
+    reconstruction: bool = False
+
+    def poses(self) -> tuple[tuple[float, float, float], tuple[float, float, None]]:
+        """Start pose (m, facing the goal) and goal (m, any heading)."""
+        s = self.grid.cell_to_world(*self.start)
+        g = self.grid.cell_to_world(*self.goal)
+        return (s[0], s[1], math.atan2(g[1] - s[1], g[0] - s[0])), (g[0], g[1], None)
+
+
+def layouts() -> dict[str, Layout]:
+    """The reconstruction (``R``) and the paper-style maps ``A`` and ``B``, by name."""
+    return {"R": Layout("R", paper_map_r(), RECON_START_CELL, RECON_GOAL_CELL, True),
+            "A": Layout("A", paper_map_a()),
+            "B": Layout("B", paper_map_b())}
 
 
 @dataclass(frozen=True, eq=False)
@@ -69,6 +116,7 @@ class PlanRow:
     total_turn_deg: float
     expanded: int
     plan: GlobalPlan
+    expanded_mask: npt.NDArray[np.bool_]
 
 
 @dataclass(frozen=True, eq=False)
@@ -108,22 +156,38 @@ def _median_ms(fn: Callable[[], GlobalPlan], attr: str) -> float:
     return statistics.median(times) * 1e3
 
 
-def table1(grids: dict[str, GridMap]) -> list[PlanRow]:
-    """Traditional against improved A* on each map, start (0, 0) to goal (19, 19)."""
+def expanded_cells(grid: GridMap, plan: Callable[[SearchWorkspace], GlobalPlan]
+                   ) -> npt.NDArray[np.bool_]:
+    """The cells (``[y, x]``) a search expanded: ``plan`` runs it in a fresh workspace,
+    whose node table then marks every node taken off the open list as closed."""
+    ws = SearchWorkspace.for_grid(grid)
+    plan(ws)
+    nodes = ws.nodes
+    # a fresh workspace has run one query: every node it touched bears the newest stamp
+    closed = (nodes[:, N_STAMP] == nodes[:, N_STAMP].max()) & (nodes[:, N_POS] < 0)
+    mask: npt.NDArray[np.bool_] = closed.reshape(grid.height + 2, grid.width + 2)[1:-1, 1:-1]
+    return mask.copy()
+
+
+def table1(maps: dict[str, Layout]) -> list[PlanRow]:
+    """Traditional against improved A* on each layout, its start cell to its goal cell."""
     rows = []
-    for name, grid in grids.items():
+    for name, lay in maps.items():
         for method, kw in (("traditional A*", {"method": "astar", "corners": "allow",
                                                "smooth": False}),
                            ("improved A*", {"method": "improved", "corners": "strict",
                                             "smooth": True})):
-            def plan(kw: dict[str, object] = kw, grid: GridMap = grid) -> GlobalPlan:
-                return plan_path(grid, PAPER_START_CELL, PAPER_GOAL_CELL, **kw)  # type: ignore[arg-type]
+            def plan(ws: SearchWorkspace | None = None, kw: dict[str, object] = kw,
+                     lay: Layout = lay) -> GlobalPlan:
+                return plan_path(lay.grid, lay.start, lay.goal, workspace=ws,
+                                 **kw)  # type: ignore[arg-type]
 
             p = plan()
             rows.append(PlanRow(name, method, p.metrics.length_m,
                                 _median_ms(plan, "search_time_s"), _median_ms(plan, "time_s"),
                                 p.metrics.min_clearance_m, p.metrics.turns,
-                                math.degrees(p.metrics.total_turn_rad), p.expanded, p))
+                                math.degrees(p.metrics.total_turn_rad), p.expanded, p,
+                                expanded_cells(lay.grid, plan)))
     return rows
 
 
@@ -189,12 +253,11 @@ def planned_path(grid: GridMap, start: tuple[float, float, float],
     return probe.step(start, (0.0, 0.0), None, t=0.0).decision.path
 
 
-def paper_scenario(grid: GridMap, *, unknown: bool, mover: bool) -> Scenario:
-    """The paper's set-up on ``grid``: three unknown discs on the global path, one person
-    crossing it at 0.5 m/s (cell (0, 0) to cell (19, 19))."""
-    s = grid.cell_to_world(*PAPER_START_CELL)
-    g = grid.cell_to_world(*PAPER_GOAL_CELL)
-    start, goal = (s[0], s[1], math.pi / 4), (g[0], g[1], None)
+def paper_scenario(lay: Layout, *, unknown: bool, mover: bool) -> Scenario:
+    """The paper's set-up on ``lay``: three unknown discs on the global path, one person
+    crossing it at 0.5 m/s, from the layout's start cell to its goal cell."""
+    grid = lay.grid
+    start, goal = lay.poses()
     discs, movers = dress(grid, planned_path(grid, start, goal),
                           unknown_at=(0.3, 0.55, 0.8) if unknown else (),
                           unknown_radius=0.4, movers_at=(0.45,) if mover else (),
@@ -209,9 +272,10 @@ def _run(name: str, scn: Scenario, ctl: Controller, max_time_s: float) -> RunRow
     return RunRow(name, ep)
 
 
-def table_dwa(grid: GridMap, *, max_time_s: float = 120.0) -> list[RunRow]:
+def table_dwa(lay: Layout, *, max_time_s: float = 120.0) -> list[RunRow]:
     """Classic against improved DWA, start to goal, among the unknown static discs."""
-    scn = paper_scenario(grid, unknown=True, mover=False)
+    grid = lay.grid
+    scn = paper_scenario(lay, unknown=True, mover=False)
     return [_run("traditional DWA", scn, DwaController(grid, scn.goal,
                                                       config=DwaConfig(mode="classic")),
                  max_time_s),
@@ -219,9 +283,10 @@ def table_dwa(grid: GridMap, *, max_time_s: float = 120.0) -> list[RunRow]:
                  max_time_s)]
 
 
-def table3(grid: GridMap, *, max_time_s: float = 120.0) -> list[RunRow]:
+def table3(lay: Layout, *, max_time_s: float = 120.0) -> list[RunRow]:
     """Improved A* alone, improved DWA alone, fusion (and classic DWA), unknown + moving."""
-    scn = paper_scenario(grid, unknown=True, mover=True)
+    grid = lay.grid
+    scn = paper_scenario(lay, unknown=True, mover=True)
     return [
         _run("improved A* alone", scn, FusionController(grid, scn.goal, blind=True),
              max_time_s),
@@ -259,7 +324,8 @@ def _random_scenario(rng: np.random.Generator, size: int) -> Scenario | None:
 
 def random_study(maps_per_size: int, *, sizes: tuple[int, ...] = (20, 50), seed: int = 1,
                  progress: Callable[[str], None] | None = None) -> list[TrialRow]:
-    """The fusion planner against classic DWA on ``maps_per_size`` random maps of each size.
+    """The fusion planner against improved and classic DWA on ``maps_per_size`` random maps
+    of each size (the controllers of :data:`RANDOM_CONTROLLERS`, on the same maps).
 
     Map ``i`` of size ``n`` comes from its own child stream of ``seed``, so adding maps
     never changes the earlier ones. Time limits: 6 s per metre of map side.
@@ -277,9 +343,11 @@ def random_study(maps_per_size: int, *, sizes: tuple[int, ...] = (20, 50), seed:
             if scn is None:
                 continue
             t0 = time.perf_counter()
-            for name, ctl in (("fusion", FusionController(scn.grid, scn.goal)),
-                              ("traditional DWA", DwaController(
-                                  scn.grid, scn.goal, config=DwaConfig(mode="classic")))):
+            ctls: tuple[Controller, ...] = (
+                FusionController(scn.grid, scn.goal),
+                DwaController(scn.grid, scn.goal, config=DwaConfig()),
+                DwaController(scn.grid, scn.goal, config=DwaConfig(mode="classic")))
+            for name, ctl in zip(RANDOM_CONTROLLERS, ctls, strict=True):
                 ep = run_episode(scn, ctl, radius=RADIUS, max_time_s=6.0 * size)
                 rows.append(TrialRow(size, trial, name, scn.grid.obstacle_rate, ep.reached,
                                      ep.collisions, ep.length_m, ep.time_s, ep.contacts,

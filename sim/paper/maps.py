@@ -1,6 +1,12 @@
 """Paper-style grid maps: 20 x 20 at 1 m, and seeded random maps of any size.
 
-Sang et al. (2024) do not publish their maps. ``PAPER_MAP_A`` is drawn by hand
+Sang et al. (2024) do not publish their maps. ``PAPER_MAP_R`` is a
+reconstruction of the set-up their text describes: 20 x 20 cells of 1 m, start
+and goal placed so that the shortest grid path (17.7 m) and the smoothed
+improved A* path (16.8 m) are about as long as their traditional and improved
+A* paths (17.556 m, 16.728 m); the layout of its blocks is ours, their figures
+being pictures only.
+``PAPER_MAP_A`` is drawn by hand
 in their style (block obstacles standing for presses, cutters and pallet racks
 on a 20 x 20 grid of 1 m cells, start in the lower-left corner, goal in the
 upper-right) at an obstacle rate like that of the paper's figures (26.5 % of
@@ -18,16 +24,48 @@ from planner.grid import GridMap
 __all__ = [
     "PAPER_GOAL_CELL",
     "PAPER_MAP_A",
+    "PAPER_MAP_R",
     "PAPER_START_CELL",
+    "RECON_GOAL_CELL",
+    "RECON_START_CELL",
     "paper_map_a",
     "paper_map_b",
+    "paper_map_r",
     "random_map",
 ]
 
 PAPER_START_CELL = (0, 0)
 PAPER_GOAL_CELL = (19, 19)
 
-# '#' blocked, '.' free; the first line is y = 19.
+#: start and goal cells (x, y) of the reconstruction
+RECON_START_CELL = (3, 2)
+RECON_GOAL_CELL = (12, 16)
+
+# '#' blocked, '.' free; the first line is y = 19. The reconstruction: blocks of one to
+# three cells (machines, pallet stacks) at a fifth of the cells; between its start and goal
+# (16.6 m apart) the shortest 8-connected path is 17.7 m, the smoothed improved A* 16.8 m.
+PAPER_MAP_R = """\
+....................
+..##.......##.......
+..##.......##...##..
+.......##.......##..
+.......##....#......
+..##.........#..###.
+..##..###...........
+......###..##...##..
+...........##...##..
+.##...#.............
+.##...#...###..##...
+..........###..##...
+....##..............
+....##...##...###...
+.........##...###...
+.##..........#......
+.##...##.....#..##..
+......##........##..
+....................
+...................."""
+
 PAPER_MAP_A = """\
 ....................
 ..##....###.....#...
@@ -60,6 +98,12 @@ def _from_text(text: str, name: str) -> GridMap:
 def paper_map_a() -> GridMap:
     """The hand-drawn 20 x 20 workshop map (1 m cells)."""
     return _from_text(PAPER_MAP_A, "paper-map-a")
+
+
+def paper_map_r() -> GridMap:
+    """The reconstruction of the paper's map (1 m cells; start and goal
+    :data:`RECON_START_CELL`, :data:`RECON_GOAL_CELL`)."""
+    return _from_text(PAPER_MAP_R, "paper-reconstruction")
 
 
 def paper_map_b() -> GridMap:

@@ -96,7 +96,8 @@ class Episode:
 
     ``reached``: the controller stopped within the goal tolerance; ``collisions``:
     contact onsets, ``contacts`` what each was with (wall, unknown, mover) and
-    ``contact_speeds`` the AGV's speed then (m/s); ``min_gap_m``: the smallest gap
+    ``contact_speeds`` the AGV's speed then (m/s) and ``contact_points`` where it
+    stood (x, y m); ``min_gap_m``: the smallest gap
     between the footprint and any wall or disc; ``length_m``: distance driven;
     ``time_s``: until done or timeout.
     """
@@ -111,6 +112,7 @@ class Episode:
     time_s: float
     contacts: tuple[str, ...] = ()
     contact_speeds: tuple[float, ...] = ()
+    contact_points: tuple[tuple[float, float], ...] = ()
 
 
 _KINDS = ("wall", "unknown", "mover")
@@ -181,6 +183,7 @@ def run_episode(scn: Scenario, controller: Controller, *, radius: float, dt: flo
     collisions, in_contact, min_gap = 0, False, math.inf
     contacts: list[str] = []
     contact_speeds: list[float] = []
+    contact_points: list[tuple[float, float]] = []
     steps = round(max_time_s / dt)
     t = 0.0
     for k in range(steps + 1):
@@ -194,6 +197,7 @@ def run_episode(scn: Scenario, controller: Controller, *, radius: float, dt: flo
             collisions += 1
             contacts.append(_KINDS[int(np.argmin(gaps))])
             contact_speeds.append(abs(vel[0]))
+            contact_points.append((pose[0], pose[1]))
             in_contact = True
         elif gap > _RELEASE_M:
             # a contact ends only with a clear gap: grazing along a wall is one contact
@@ -215,4 +219,4 @@ def run_episode(scn: Scenario, controller: Controller, *, radius: float, dt: flo
         np.zeros((len(arr), 0, 2))
     return Episode(arr, np.array(times), track_arr, bool(controller.reached), collisions,
                    min_gap, length, float(times[-1]), tuple(contacts),
-                   tuple(contact_speeds))
+                   tuple(contact_speeds), tuple(contact_points))
