@@ -4,9 +4,9 @@
     agvfleet paper --out /tmp/p --maps 100 --seed 7
 
 Runs Table 1 (traditional vs improved A*), the DWA comparison of section 3.2,
-Table 3 (improved A* alone, improved DWA alone, fusion) and the random-map
-study (fusion vs traditional DWA), then writes ``DIR/REPORT.md`` with
-``fig6_astar.png``, ``fig7_dwa.png``, ``fig9_fusion.png`` and ``random_study.png``.
+Table 3 (improved A* alone, improved DWA alone, fusion), each beside the paper's
+values, and the random-map study (fusion vs improved and traditional DWA), then
+writes ``DIR/REPORT.md`` with its PNG figures.
 """
 
 from __future__ import annotations

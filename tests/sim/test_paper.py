@@ -14,16 +14,22 @@ from agvfleet.reports.paper import (
     Disc,
     Line,
     MapPanel,
+    ScatterPanel,
     Section,
     SeriesPanel,
     Table,
     markdown_table,
     render_figure,
+    wilson_interval,
     write_markdown,
 )
-from agvfleet.reports.paper_study import run_all
+from agvfleet.reports.paper_study import PAPER, compare, pct, run_all
 from planner.dwa import Obstacles
+from planner.global_planner import plan_path
 from sim.paper.experiments import (
+    RANDOM_CONTROLLERS,
+    Layout,
+    layouts,
     paper_scenario,
     planned_path,
     random_study,
@@ -33,8 +39,11 @@ from sim.paper.experiments import (
 from sim.paper.maps import (
     PAPER_GOAL_CELL,
     PAPER_START_CELL,
+    RECON_GOAL_CELL,
+    RECON_START_CELL,
     paper_map_a,
     paper_map_b,
+    paper_map_r,
     random_map,
 )
 from sim.paper.world import Mover, Scenario, run_episode
@@ -88,17 +97,41 @@ def test_the_world_counts_each_contact_once_and_says_what_it_was_with() -> None:
     walker = Mover((2.0, 5.0), (8.0, 5.0), speed=1.0, radius=0.3)
     scn = Scenario(grid, (5.0, 5.0, 0.0), (9.0, 9.0, None), movers=(walker,))
     ep = run_episode(scn, _Parked(), radius=0.3, max_time_s=5.0)
-    # the walker passes through the parked AGV once in 5 s: one contact, at rest
+    # the walker passes through the parked AGV once in 5 s: one contact, at rest, where it
+    # stands
     assert ep.collisions == 1
     assert ep.contacts == ("mover",)
     assert ep.contact_speeds == (0.0,)
+    assert ep.contact_points == ((5.0, 5.0),)
     assert not ep.reached
     assert ep.length_m == 0.0
     assert ep.mover_tracks.shape == (len(ep.poses), 1, 2)
 
 
+def test_the_reconstruction_has_the_papers_size_and_path_lengths() -> None:
+    r = layouts()["R"]
+    assert r.reconstruction and (r.start, r.goal) == (RECON_START_CELL, RECON_GOAL_CELL)
+    assert (r.grid.width, r.grid.height, r.grid.resolution) == (20, 20, 1.0)
+    assert r.grid is not paper_map_r() and np.array_equal(r.grid.blocked, paper_map_r().blocked)
+    # the optimal (shortest 8-connected, strict corners) path and the smoothed improved A*
+    # path are as long as the paper's 16-18 m, not the 27 m corner-to-corner diagonal
+    optimal = plan_path(r.grid, r.start, r.goal, method="astar", smooth=False)
+    improved = plan_path(r.grid, r.start, r.goal, method="improved")
+    assert 16.0 <= optimal.metrics.length_m <= 18.0
+    assert 16.0 <= improved.metrics.length_m <= 18.0
+    assert improved.metrics.length_m < optimal.metrics.length_m
+    # the start faces the goal
+    (sx, sy, th), (gx, gy, _) = r.poses()
+    assert th == pytest.approx(math.atan2(gy - sy, gx - sx))
+
+
+def test_the_reconstruction_has_unknown_obstacles_on_its_path_and_a_crossing_mover() -> None:
+    scn = paper_scenario(layouts()["R"], unknown=True, mover=True)
+    assert len(scn.unknown) == 3 and len(scn.movers) == 1
+
+
 def test_table1_plans_both_ways_on_both_maps() -> None:
-    rows = table1({"A": paper_map_a()})
+    rows = table1({"A": Layout("A", paper_map_a())})
     assert [r.method for r in rows] == ["traditional A*", "improved A*"]
     trad, imp = rows
     assert trad.plan.corners == "allow" and imp.plan.corners == "strict"
@@ -108,10 +141,13 @@ def test_table1_plans_both_ways_on_both_maps() -> None:
     for r in rows:
         assert r.length_m > math.hypot(19, 19) - 1e-9
         assert r.search_ms > 0 and r.expanded > 0
+        # the figure's shaded cells are the search's expansions, all on free cells
+        assert int(r.expanded_mask.sum()) == r.expanded
+        assert not (r.expanded_mask & paper_map_a().blocked).any()
 
 
 def test_table3_blind_follower_collides_and_the_fusion_does_not() -> None:
-    rows = {r.name: r for r in table3(paper_map_a())}
+    rows = {r.name: r for r in table3(layouts()["A"])}
     blind = rows["improved A* alone"].episode
     fusion = rows["fusion (improved A* + improved DWA)"].episode
     assert blind.collisions >= 1 and "unknown" in blind.contacts
@@ -119,7 +155,7 @@ def test_table3_blind_follower_collides_and_the_fusion_does_not() -> None:
 
 
 def test_the_paper_scenario_puts_unknown_discs_on_the_path_and_a_mover_across_it() -> None:
-    scn = paper_scenario(paper_map_a(), unknown=True, mover=True)
+    scn = paper_scenario(Layout("A", paper_map_a()), unknown=True, mover=True)
     assert len(scn.unknown) == 3 and len(scn.movers) == 1
     path = planned_path(scn.grid, scn.start, scn.goal)
     for x, y, r in scn.unknown:
@@ -139,7 +175,10 @@ def test_figures_and_markdown_are_written(tmp_path: Path) -> None:
         MapPanel("map", blocked, lines=(line,), discs=(Disc(2.0, 2.0, 0.3),),
                  marks=((0.5, 0.5, "S"),)),
         SeriesPanel("v", "t", "v", {"a": (np.arange(3.0), np.ones(3))}),
-        BarPanel("bars", "rate", {"g": {"x": 0.5, "y": 0.25}})], ncols=2)
+        BarPanel("bars", "rate", {"g": {"x": 0.5, "y": 0.25}},
+                 {"g": {"x": wilson_interval(5, 10)}}),
+        ScatterPanel("pairs", "a", "b", {"p": (np.arange(3.0), np.arange(3.0) + 1)})],
+        ncols=2)
     assert png.read_bytes().startswith(PNG)
     table = Table("T", ("a", "b"), (("1", "2"),), "note")
     assert markdown_table(table).splitlines()[2:4] == ["| a | b |", "|---|---|"]
@@ -150,6 +189,41 @@ def test_figures_and_markdown_are_written(tmp_path: Path) -> None:
         markdown_table(Table("bad", ("a", "b"), (("1",),)))
     with pytest.raises(ValueError, match="at least one panel"):
         render_figure(tmp_path / "none.png", [])
+
+
+def test_wilson_interval_matches_the_closed_form_and_stays_in_the_unit_interval() -> None:
+    # 8 of 10 at 95 %: the textbook value
+    lo, hi = wilson_interval(8, 10)
+    assert (lo, hi) == pytest.approx((0.4902, 0.9433), abs=1e-4)
+    assert wilson_interval(0, 20)[0] == 0.0 and wilson_interval(0, 20)[1] > 0.0
+    assert wilson_interval(20, 20)[1] == 1.0 and wilson_interval(20, 20)[0] < 1.0
+    # narrower with more trials, always around the rate
+    assert wilson_interval(80, 100)[1] - wilson_interval(80, 100)[0] < hi - lo
+    with pytest.raises(ValueError, match="at least one trial"):
+        wilson_interval(0, 0)
+    with pytest.raises(ValueError, match="successes must be in"):
+        wilson_interval(11, 10)
+
+
+def test_our_values_are_set_beside_the_papers_with_percent_changes_both_ways() -> None:
+    assert pct(16.728, 17.556) == "-4.7 %" and pct(17.556, 16.728) == "+4.9 %"
+    assert pct(1.0, 0.0) == "n/a"
+    ours = {"traditional A*": {"length": 20.0, "time": 1e-4, "nearest": 0.4},
+            "improved A*": {"length": 19.0, "time": 2e-4, "nearest": 0.5}}
+    rows = {(c.method, c.quantity): c for c in compare("table 1", "X", ours)}
+    assert len(rows) == 6
+    imp = rows[("improved A*", "length")]
+    assert imp.paper == PAPER[("table 1", "improved A*")]["length"] == 16.728
+    assert imp.ours_change == pytest.approx(-1.0)
+    assert imp.paper_change == pytest.approx(16.728 - 17.556)
+    assert imp.same_way == "yes"  # shorter, as in the paper
+    assert rows[("improved A*", "time")].same_way == "no"  # slower, against it
+    assert rows[("traditional A*", "length")].same_way == "reference"
+    # section 3.2 gives the improved DWA's nearest obstacle only as a change
+    dwa = compare("section 3.2", "X", {"traditional DWA": {"length": 19.0, "nearest": 0.2},
+                                       "improved DWA": {"length": 17.0, "nearest": 0.1}})
+    near = next(c for c in dwa if c.quantity == "nearest")
+    assert math.isnan(near.paper) and near.paper_change == 0.56 and near.same_way == "no"
 
 
 def test_paper_command_rejects_bad_arguments(tmp_path: Path,
@@ -163,7 +237,7 @@ def test_paper_command_rejects_bad_arguments(tmp_path: Path,
 
 
 @pytest.mark.slow
-def test_agvfleet_paper_writes_the_report_and_its_four_figures(
+def test_agvfleet_paper_writes_the_report_and_its_figures(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["paper", "--out", str(tmp_path), "--maps", "2", "--quiet"]) == 0
     report = Path(capsys.readouterr().out.strip())
@@ -172,8 +246,17 @@ def test_agvfleet_paper_writes_the_report_and_its_four_figures(
     for heading in ("## Maps", "## Global planning", "## Local planning", "## Fusion",
                     "## Beyond the paper", "## Where we differ"):
         assert heading in text
-    assert "not recovered" in text
-    for name in ("fig6_astar.png", "fig7_dwa.png", "fig9_fusion.png", "random_study.png"):
+    assert "not recovered" not in text
+    assert "reconstruction" in text
+    # the paper's values beside ours, with the percent changes both ways
+    for value in ("17.556", "16.728", "19.255", "16.401", "19.575", "33.93", "16.617",
+                  "14.84", "+0.560 (+56.0 %)", "-2.854 (-14.8 %)"):
+        assert value in text
+    for header in ("ours vs paper", "paper vs ours", "the paper's way?",
+                   "success rate [95 % Wilson]"):
+        assert header in text
+    for name in ("fig6_astar.png", "fig7_dwa.png", "fig7_dwa_map_a.png", "fig9_fusion.png",
+                 "fig9_fusion_map_a.png", "random_study.png", "random_paired.png"):
         assert (tmp_path / name).read_bytes().startswith(PNG)
         assert f"]({name})" in text
 
@@ -182,9 +265,10 @@ def test_agvfleet_paper_writes_the_report_and_its_four_figures(
 def test_the_fusion_beats_traditional_dwa_on_random_maps() -> None:
     rows = random_study(8, seed=3)
     rate = {c: np.mean([r.success for r in rows if r.controller == c])
-            for c in ("fusion", "traditional DWA")}
+            for c in RANDOM_CONTROLLERS}
     assert rate["fusion"] >= 0.7
     assert rate["fusion"] > rate["traditional DWA"]
+    assert rate["fusion"] > rate["improved DWA"]
 
 
 def test_run_all_rejects_zero_maps(tmp_path: Path) -> None:
