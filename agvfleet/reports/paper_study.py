@@ -104,13 +104,17 @@ class Compared:
     ours_change: float
     paper_change: float
     reference: str
+    failed: str = ""
 
     @property
     def same_way(self) -> str:
         """Whether our change against the reference has the paper's sign: yes, no,
-        ``reference`` (the row others are compared with) or ``-`` (nothing to compare)."""
+        ``reference`` (the row others are compared with) or ``-`` (nothing to compare,
+        or a run that did not reach the goal: ``failed`` names it)."""
         if not self.reference:
             return "reference"
+        if self.failed:
+            return f"- ({self.failed} did not reach the goal)"
         if not (math.isfinite(self.ours_change) and math.isfinite(self.paper_change)):
             return "-"
         if self.paper_change == 0:
@@ -120,7 +124,9 @@ class Compared:
 
 def compare(table: str, map_name: str, ours: dict[str, dict[str, float]]) -> list[Compared]:
     """Set ``ours[method][quantity]`` beside :data:`PAPER` for ``table`` on one map: one
-    :class:`Compared` per quantity the paper gives (or compares) for a method we ran."""
+    :class:`Compared` per quantity the paper gives (or compares) for a method we ran.
+    A driven run may say ``reached`` (1 or 0): one that did not reach the goal is not
+    compared for direction."""
     out = []
     for (tab, method), values in PAPER.items():
         if tab != table or method not in ours:
@@ -138,8 +144,10 @@ def compare(table: str, map_name: str, ours: dict[str, dict[str, float]]) -> lis
                 paper_ref = PAPER[(tab, ref)].get(q, math.nan)
                 paper_change = values["nearest change"] if change_given \
                     else paper - paper_ref
+            failed = ", ".join(m for m in (ref, method) if m in ours
+                               and ours[m].get("reached", 1.0) == 0.0)
             out.append(Compared(map_name, method, q, mine[q], paper, ours_change,
-                                paper_change, ref))
+                                paper_change, ref, failed if ref else ""))
     return out
 
 
@@ -239,7 +247,8 @@ def _runs_table(title: str, rows: list[RunRow], table: str, note: str) -> Table:
 
 def _run_values(rows: list[RunRow]) -> dict[str, dict[str, float]]:
     return {r.name: {"length": r.episode.length_m, "time": r.episode.time_s,
-                     "nearest": r.episode.min_gap_m} for r in rows}
+                     "nearest": r.episode.min_gap_m, "reached": float(r.episode.reached)}
+            for r in rows}
 
 
 def _discs(scn: Scenario) -> tuple[Disc, ...]:
@@ -433,7 +442,8 @@ def run_all(out_dir: Path, *, maps_per_size: int = 60, seed: int = 1,
         "Table 1 beside the paper's", _COMPARE_NOTE + " Time: the search alone, in seconds.")
     dwa_cmp = _compare_section(
         "section 3.2", {m: {r.name: {"length": r.episode.length_m,
-                                     "nearest": r.episode.min_gap_m} for r in rows}
+                                     "nearest": r.episode.min_gap_m,
+                                     "reached": float(r.episode.reached)} for r in rows}
                         for m, rows in dwa_rows.items()},
         "Section 3.2 beside the paper's", _COMPARE_NOTE + " The paper gives the improved "
         "DWA's nearest obstacle only as a change (+0.56 m, +56 %), so its row has no "
@@ -574,6 +584,17 @@ def _differences(plans: list[PlanRow], dwa_rows: dict[str, list[RunRow]],
         fus = r3[_FUSION]
         dwa_alone = r3["improved DWA alone"].episode
         fe = fus.episode
+        if not (fe.reached and dwa_alone.reached):
+            out.append(
+                f"- **Table 3, map {m}.** Improved A\\* alone follows its path blind: "
+                f"{blind.collisions} collision(s) with the unknown obstacles. The fusion "
+                f"{'reached' if fe.reached else 'did not reach'} the goal ({fe.length_m:.3f} m "
+                f"in {fe.time_s:.1f} s, {fe.collisions} collisions); improved DWA alone "
+                f"{'reached' if dwa_alone.reached else 'did not reach'} it "
+                f"({dwa_alone.length_m:.3f} m in {dwa_alone.time_s:.1f} s: trapped in front "
+                "of the unknown discs and the crossing person, its local minimum), so the "
+                "two are not compared for direction here.")
+            continue
         out.append(
             f"- **Table 3, map {m}.** Improved A\\* alone follows its path blind: "
             f"{blind.collisions} collision(s) with the unknown obstacles (the paper's "

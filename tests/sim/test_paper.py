@@ -224,6 +224,13 @@ def test_our_values_are_set_beside_the_papers_with_percent_changes_both_ways() -
                                        "improved DWA": {"length": 17.0, "nearest": 0.1}})
     near = next(c for c in dwa if c.quantity == "nearest")
     assert math.isnan(near.paper) and near.paper_change == 0.56 and near.same_way == "no"
+    # a run that did not reach the goal is not compared for direction
+    t3 = compare("table 3", "X", {
+        "improved DWA alone": {"length": 10.0, "time": 120.0, "nearest": 0.1, "reached": 0.0},
+        "fusion (improved A* + improved DWA)": {"length": 17.0, "time": 30.0, "nearest": 0.2,
+                                                "reached": 1.0}})
+    assert {c.same_way for c in t3 if c.method.startswith("fusion")} == {
+        "- (improved DWA alone did not reach the goal)"}
 
 
 def test_paper_command_rejects_bad_arguments(tmp_path: Path,
