@@ -19,6 +19,7 @@ import numpy as np
 import numpy.typing as npt
 
 from planner.dwa_kernel import bilinear_padded
+from planner.kinematics import wrap_angle_jit
 
 __all__ = [
     "agile_speed",
@@ -277,8 +278,8 @@ def agile_speed(x: float, y: float, th: float, obstacles: FloatArray, agility: F
 
     An agile obstacle whose centre lies behind the AGV's centre line across its heading
     sets no cap: driving forward only takes the AGV away from it (the distance between
-    the centres grows), and a person standing close behind an AGV that the cap held still
-    waited for it to go (two of them stood face to face for hours in a dead-end bay)."""
+    the centres grows), and a person standing close behind an AGV that the cap holds still
+    waits for it to go (in a dead-end bay the two would stand face to face for good)."""
     c = math.cos(th)
     s = math.sin(th)
     cap = top
@@ -330,11 +331,6 @@ def nearest_hidden(x: float, y: float, points: FloatArray, blocked: npt.NDArray[
     return best
 
 
-@numba.njit(cache=True, error_model="numpy", inline="always")
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
-
-
 @numba.njit(cache=True, error_model="numpy")
 def path_speed(path: FloatArray, index: int, x: float, y: float, th: float, remaining: float,
                goal_tolerance: float, creep: float, accel: float, yaw_rate: float,
@@ -350,13 +346,13 @@ def path_speed(path: FloatArray, index: int, x: float, y: float, th: float, rema
     tx = path[index, 0]
     ty = path[index, 1]
     d = math.hypot(tx - x, ty - y)
-    bearing = abs(_wrap(math.atan2(ty - y, tx - x) - th))
+    bearing = abs(wrap_angle_jit(math.atan2(ty - y, tx - x) - th))
     if bearing > 1e-3:
         arc = yaw_rate * d / (2.0 * math.sin(bearing)) if bearing < math.pi / 2 else 0.0
         cap = min(cap, max(0.8 * arc, creep))
     # the corner at the target: the fastest arc that rounds it within corner_error
     if index < path.shape[0] - 1:
-        turn = abs(_wrap(math.atan2(path[index + 1, 1] - ty, path[index + 1, 0] - tx)
+        turn = abs(wrap_angle_jit(math.atan2(path[index + 1, 1] - ty, path[index + 1, 0] - tx)
                          - math.atan2(ty - path[index - 1, 1], tx - path[index - 1, 0])))
         if turn > 1e-3:
             excess = 1.0 / math.cos(min(turn, 3.0) / 2.0) - 1.0

@@ -23,6 +23,8 @@ import numba
 import numpy as np
 import numpy.typing as npt
 
+from planner.angles import wrap_angle
+
 __all__ = [
     "arc_pose",
     "limit_command",
@@ -30,6 +32,7 @@ __all__ = [
     "rollouts",
     "sinc_half",
     "wrap_angle",
+    "wrap_angle_jit",
 ]
 
 # Below this |w t / 2| the Taylor series of sin(u)/u is exact to double precision.
@@ -44,10 +47,8 @@ def sinc_half(u: float) -> float:
     return math.sin(u) / u
 
 
-@numba.njit(cache=True)
-def wrap_angle(a: float) -> float:
-    """The angle ``a`` (rad) wrapped into ``[-pi, pi)``."""
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
+wrap_angle_jit = numba.njit(cache=True, inline="always")(wrap_angle)
+""":func:`~planner.angles.wrap_angle` compiled, for kernels (one body, two callers)."""
 
 
 @numba.njit(cache=True)

@@ -26,6 +26,9 @@ import numba
 import numpy as np
 import numpy.typing as npt
 
+from planner.angles import wrap_angle as planner_wrap_angle
+from planner.kinematics import wrap_angle_jit
+
 __all__ = ["UnicycleLimits", "drive", "integrate_arcs", "limit_velocities", "wrap_angle"]
 
 FloatArray = npt.NDArray[np.float64]
@@ -97,7 +100,6 @@ def _arcs(x: FloatArray, y: FloatArray, theta: FloatArray, v: FloatArray, w: Flo
     xo = np.empty(n)
     yo = np.empty(n)
     to = np.empty(n)
-    two_pi = 2.0 * math.pi
     for k in range(n):
         half = 0.5 * w[k] * dt
         # sin(u)/u, by its series where the quotient would lose digits
@@ -106,7 +108,7 @@ def _arcs(x: FloatArray, y: FloatArray, theta: FloatArray, v: FloatArray, w: Flo
         mid = theta[k] + half
         xo[k] = x[k] + chord * math.cos(mid)
         yo[k] = y[k] + chord * math.sin(mid)
-        to[k] = (theta[k] + 2.0 * half + math.pi) % two_pi - math.pi
+        to[k] = wrap_angle_jit(theta[k] + 2.0 * half)
     return xo, yo, to
 
 
@@ -163,6 +165,5 @@ def drive(x: FloatArray, y: FloatArray, theta: FloatArray, v_now: FloatArray,
 
 
 def wrap_angle(a: npt.ArrayLike) -> FloatArray:
-    """Angles wrapped to [-pi, pi), rad."""
-    out: FloatArray = (np.asarray(a, dtype=np.float64) + np.pi) % (2.0 * np.pi) - np.pi
-    return out
+    """Angles wrapped to [-pi, pi), rad (:func:`planner.angles.wrap_angle` over an array)."""
+    return planner_wrap_angle(np.asarray(a, dtype=np.float64))

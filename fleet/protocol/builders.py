@@ -78,7 +78,11 @@ SAFE = SafetyState(e_stop=EStop.NONE, field_violation=False)
 
 
 def wrap_angle(theta: float) -> float:
-    """``theta`` (rad) wrapped into [-Pi, Pi], the range VDA 5050 allows (§6.7)."""
+    """``theta`` (rad) wrapped into [-Pi, Pi], the range VDA 5050 allows (§6.7).
+
+    Not :func:`planner.angles.wrap_angle` (the planner's [-Pi, Pi)): the remainder is
+    exact, so an angle in range comes back as it is (Pi included) and one out of range
+    (a site's 3.1416) as ``theta - 2 Pi k`` to the bit."""
     wrapped = math.remainder(theta, math.tau)
     # remainder can give exactly +Pi or -Pi; both are in range
     return max(-math.pi, min(math.pi, wrapped))
