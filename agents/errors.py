@@ -35,7 +35,6 @@ Choices:
 from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
-from dataclasses import replace
 from enum import StrEnum
 
 from fleet.protocol import (
@@ -46,9 +45,9 @@ from fleet.protocol import (
     Order,
     OrderContext,
     OrderDecision,
-    Outcome,
     Problem,
 )
+from fleet.protocol.order_rules import reject
 
 __all__ = [
     "AgentErrorType",
@@ -83,25 +82,10 @@ def agent_error(error_type: AgentErrorType | str, description: str,
 
 def reject_order(ctx: OrderContext, order: Order, problems: Sequence[Problem], *,
                  summary: str = "cannot drive to it") -> OrderDecision:
-    """Reject ``order`` with an ``orderError`` that the order rules would accept (§6.6.4.2).
+    """Reject ``order`` with an ``orderError`` as the order rules do
+    (:func:`fleet.protocol.order_rules.reject`, §6.6.4.2).
 
     ``ctx`` is the context the AGV keeps (the one it had before the order); the warning
-    replaces an earlier ``orderError`` in it, as the order rules do, so the list stays short.
+    replaces an earlier ``orderError`` in it, so the list stays short.
     """
-    refs: list[tuple[str, str]] = [
-        ("headerId", str(order.header_id)),
-        ("topic", "order"),
-        ("orderId", order.order_id),
-        ("orderUpdateId", str(order.order_update_id)),
-    ]
-    for problem in problems:
-        refs.extend(r for r in problem.references if r not in refs)
-    described = "; ".join(p.reason for p in problems)
-    error = agent_error(ErrorType.ORDER, described, refs)
-    kept = tuple(e for e in ctx.errors if e.error_type != error.error_type)
-    return OrderDecision(
-        Outcome.REJECTED, replace(ctx, errors=(*kept, error)),
-        f"rejected order {order.order_id!r} update {order.order_update_id} ({summary}): "
-        f"{described}",
-        (error,),
-    )
+    return reject(ctx, order, ErrorType.ORDER, summary, problems)

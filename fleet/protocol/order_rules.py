@@ -94,6 +94,7 @@ __all__ = [
     "capability_problems",
     "decide_order",
     "order_structure_problems",
+    "reject",
     "set_action_status",
     "settle_cancel",
     "traverse_node",
@@ -467,19 +468,19 @@ def decide_order(
     """
     problems = order_structure_problems(order)                            # (1)
     if problems:
-        return _reject(ctx, order, ErrorType.VALIDATION, "malformed order", problems)
+        return reject(ctx, order, ErrorType.VALIDATION, "malformed order", problems)
     problems = capability_problems(order, capabilities)
     if problems:
-        return _reject(ctx, order, ErrorType.ORDER, "asks for what the AGV cannot do", problems)
+        return reject(ctx, order, ErrorType.ORDER, "asks for what the AGV cannot do", problems)
     if order.order_id != ctx.order_id:                                      # (2) new order
         return _decide_new(ctx, order, position, capabilities)
     if ctx.cancelled:
-        return _reject(
+        return reject(
             ctx, order, ErrorType.ORDER_UPDATE, "update of a cancelled order",
             [Problem(f"order {order.order_id!r} was cancelled; send a new orderId (§6.6.3.1)")],
         )
     if order.order_update_id < ctx.order_update_id:                         # (5)
-        return _reject(
+        return reject(
             ctx, order, ErrorType.ORDER_UPDATE, "deprecated order update",
             [Problem(
                 f"orderUpdateId {order.order_update_id} is lower than the current "
@@ -499,7 +500,7 @@ def _decide_new(
 ) -> OrderDecision:
     if ctx.executing:                                                       # (3)
         left = len(ctx.nodes)
-        return _reject(
+        return reject(
             ctx, order, ErrorType.ORDER, "AGV is busy",
             [Problem(
                 f"the AGV is still executing order {ctx.order_id!r} ({left} node(s) left or "
@@ -509,7 +510,7 @@ def _decide_new(
         )
     first = order.nodes[0]
     if first.sequence_id != 0:
-        return _reject(
+        return reject(
             ctx, order, ErrorType.VALIDATION, "malformed order",
             [Problem(
                 f"a new order starts at sequenceId 0, got {first.sequence_id} (§6.6.2)",
@@ -518,7 +519,7 @@ def _decide_new(
         )
     far = _unreachable(ctx, first, position, capabilities.position_tolerance_m)  # (4)
     if far is not None:
-        return _reject(
+        return reject(
             ctx, order, ErrorType.ORDER, "first node out of reach",
             [Problem(far, (("nodeId", first.node_id),))],
         )
@@ -538,7 +539,7 @@ def _decide_new(
         if a.action_id in kept_ids
     ]
     if clashes:
-        return _reject(ctx, order, ErrorType.VALIDATION, "malformed order", clashes)
+        return reject(ctx, order, ErrorType.VALIDATION, "malformed order", clashes)
     new_ctx = OrderContext(
         order_id=order.order_id,
         order_update_id=order.order_update_id,
@@ -571,7 +572,7 @@ def _decide_update(ctx: OrderContext, order: Order) -> OrderDecision:
                 f"the update starts at {first.node_id!r}/{first.sequence_id}, not at the last "
                 f"traversed node {point.node_id!r}/{point.sequence_id} (§6.6.2)"
             )
-        return _reject(
+        return reject(
             ctx, order, ErrorType.ORDER_UPDATE, "update does not stitch",
             [Problem(why, (("nodeId", first.node_id),))],
         )
@@ -594,7 +595,7 @@ def _decide_update(ctx: OrderContext, order: Order) -> OrderDecision:
         if a.action_id in taken
     ]
     if clashes:
-        return _reject(ctx, order, ErrorType.VALIDATION, "malformed order update", clashes)
+        return reject(ctx, order, ErrorType.VALIDATION, "malformed order update", clashes)
     new_ctx = replace(
         ctx,
         order_update_id=order.order_update_id,
@@ -612,13 +613,20 @@ def _decide_update(ctx: OrderContext, order: Order) -> OrderDecision:
     )
 
 
-def _reject(
+def reject(
     ctx: OrderContext,
     order: Order,
     error_type: ErrorType,
     summary: str,
     problems: Sequence[Problem],
 ) -> OrderDecision:
+    """Reject ``order`` with one WARNING of ``error_type`` (§6.6.4): references to headerId,
+    topic, orderId, orderUpdateId and the problems' own; the first problems described.
+
+    ``ctx`` is the context the AGV keeps (the one it had before the order); the error
+    replaces an earlier one of its type there. For any rule that rejects an order (these
+    rules, or an agent's own checks of its map).
+    """
     refs: list[tuple[str, str]] = [
         ("headerId", str(order.header_id)),
         ("topic", "order"),
