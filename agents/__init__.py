@@ -2,7 +2,8 @@
 
 The core, transport-free:
 
-- :mod:`agents.controller`: :class:`AgentController`, one per AGV.
+- :mod:`agents.controller`: :class:`AgentController`, one per AGV, with its instant
+  actions (:mod:`agents.instant`) and reports (:mod:`agents.reporting`).
 - :mod:`agents.observation`: what it is told each period (:class:`Observation`,
   :class:`Peers`, the protocols the simulator's objects fit).
 - :mod:`agents.obstacles`: sensed points and other AGVs merged into one set of

@@ -23,14 +23,16 @@ steps it in lockstep, a zenoh node wraps it for a real deployment.
 - :meth:`AgentController.on_instant_actions`: ``cancelOrder`` (§6.6.3),
   ``stateRequest``, ``factsheetRequest``, ``startPause``/``stopPause``,
   ``startCharging``/``stopCharging``; other types through
-  :meth:`AgentController.add_instant_handler`, else FAILED with an error.
+  :meth:`AgentController.add_instant_handler`, else FAILED with an error
+  (:mod:`agents.instant`).
 - :meth:`AgentController.hold` / :meth:`AgentController.release`: the traffic
   layer's brake. The AGV stops where it is, reports it (an INFO ``holding`` in
   the state, ``yielding`` in the view) and goes on with a fresh plan when released.
 - :meth:`AgentController.state`, :meth:`AgentController.visualization`,
   :meth:`AgentController.view`: messages and the viewer's picture, built only when
-  asked. ``state_event_pending`` says that something master control must hear
-  has happened since the last state (§6.10); the steady rate is the caller's.
+  asked (:mod:`agents.reporting`). ``state_event_pending`` says that something master
+  control must hear has happened since the last state (§6.10); the steady rate is the
+  caller's.
 
 The per-period path (:meth:`AgentController.step`) creates no pydantic object
 and logs nothing: messages are built only on events and in ``state()``.
@@ -48,7 +50,7 @@ Example::
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -57,9 +59,11 @@ import numpy.typing as npt
 from agents.actions import ActionRunner
 from agents.chargers import ChargerCheck, no_chargers
 from agents.errors import AgentErrorType, AgentInputError, agent_error, reject_order
+from agents.instant import InstantActionHandling, InstantHandler, InstantOutcome
 from agents.known_map import KnownMap
 from agents.observation import ObservationLike, PeerLike, Peers
 from agents.obstacles import MergeConfig, ObstacleMerger
+from agents.reporting import RECOVERING, StateReporting
 from fleet.energy import EnergyModel
 from fleet.protocol import (
     Action,
@@ -69,9 +73,6 @@ from fleet.protocol import (
     Error,
     ErrorLevel,
     HeaderCounter,
-    Info,
-    InfoLevel,
-    InstantActions,
     Load,
     Node,
     Order,
@@ -80,31 +81,21 @@ from fleet.protocol import (
     Outcome,
     Problem,
     State,
-    Subtopic,
     Velocity,
-    Visualization,
-    add_instant_action,
-    agv_position,
-    battery_state,
-    build_state,
-    build_visualization,
-    cancel_order,
     decide_order,
-    restamp_state,
     set_action_status,
     settle_cancel,
-    site_timestamp,
     traverse_node,
 )
 from fleet.protocol.order_rules import IDLE
 from fleet.site import AgvConfig
-from fleet.telemetry.frames import AgvView
+from planner.angles import wrap_angle
 from planner.dwa import DwaConfig
 from planner.errors import PlannerError
 from planner.fusion import Decision, FusionConfig, FusionPlanner
 from planner.global_planner import plan_path
 from planner.grid import GridMap
-from planner.kinematics import limit_command, wrap_angle
+from planner.kinematics import limit_command
 
 __all__ = [
     "ORDER_ACTIONS",
@@ -118,10 +109,6 @@ ORDER_ACTIONS = frozenset({"pick", "drop", "startCharging", "stopCharging"})
 """The action types this agent carries out on nodes; an order with others is rejected
 (``orderError``, §6.6.4.2)."""
 
-InstantHandler = Callable[[Action, float], tuple[ActionStatus, str | None]]
-"""Carries out an instant action at ``t`` s: its status and, if it failed, why."""
-
-_RECOVERING = frozenset({"waiting", "rotating", "backing-off"})
 _NO_PEERS = Peers.none()
 
 
@@ -167,16 +154,6 @@ class ControllerConfig:
                                   f"got {self.load_capacity}")
 
 
-@dataclass(frozen=True)
-class InstantOutcome:
-    """What became of one instant action: its id, type, status and a line for the log."""
-
-    action_id: str
-    action_type: str
-    status: ActionStatus
-    reason: str
-
-
 @dataclass
 class _Target:
     """The node the AGV drives to, with what the planner and the traversal need."""
@@ -206,7 +183,7 @@ _NO_LEG = np.zeros((0, 2))
 _NO_LEG.setflags(write=False)
 
 
-class AgentController:
+class AgentController(InstantActionHandling, StateReporting):
     """The agent core of one AGV; see the module docstring.
 
     Args:
@@ -292,14 +269,7 @@ class AgentController:
                                      map_ids=frozenset({self.map_id}),
                                      position_tolerance_m=self.config.node_tolerance_m)
         self._configs: dict[tuple[float, float, float], FusionConfig] = {}
-        self._handlers: dict[str, InstantHandler] = {
-            "stateRequest": self._on_state_request,
-            "factsheetRequest": self._on_factsheet_request,
-            "startPause": self._on_start_pause,
-            "stopPause": self._on_stop_pause,
-            "startCharging": self._on_start_charging,
-            "stopCharging": self._on_stop_charging,
-        }
+        self._handlers: dict[str, InstantHandler] = self._instant_handlers()
         # what the vehicle is
         self._t = float(start_time)
         self._x, self._y, self._th = x, y, th
@@ -453,56 +423,7 @@ class AgentController:
             before, from_start = (pos.x, pos.y), False
         return problems
 
-    # ------------------------------------------------------------ instant actions
-    def on_instant_actions(self, msg: InstantActions | Sequence[Action],
-                           t: float) -> tuple[InstantOutcome, ...]:
-        """Carry out instant actions at ``t`` s, in order (VDA 5050 §6.9)."""
-        self._clock(t)
-        actions = msg.actions if isinstance(msg, InstantActions) else tuple(msg)
-        out: list[InstantOutcome] = []
-        for action in actions:
-            out.append(self._instant(action, t))
-        self.state_event_pending = True
-        return tuple(out)
-
-    def add_instant_handler(self, action_type: str, handler: InstantHandler) -> None:
-        """Carry out instant actions of ``action_type`` with ``handler`` (traffic actions of a
-        later layer: yield, go to a refuge). cancelOrder cannot be replaced."""
-        if action_type == "cancelOrder":
-            raise AgentInputError("add_instant_handler: cancelOrder is the order rules' own")
-        self._handlers[action_type] = handler
-
-    def _instant(self, action: Action, t: float) -> InstantOutcome:
-        kind, aid = action.action_type, action.action_id
-        if kind == "cancelOrder":
-            return self._cancel(action, t)
-        if any(s.action_id == aid for s in self._ctx.action_states):
-            self._ctx = add_instant_action(self._ctx, action)  # reports the reused id
-            return InstantOutcome(aid, kind, ActionStatus.FAILED,
-                                  f"instant action {aid!r} reuses an actionId")
-        handler = self._handlers.get(kind)
-        if handler is None:
-            self._set_error(agent_error(
-                AgentErrorType.INSTANT_ACTION, f"instant action type {kind!r} is not supported",
-                (("actionId", aid), ("actionType", kind), ("topic", "instantActions"))))
-            self._ctx = add_instant_action(self._ctx, action, ActionStatus.FAILED)
-            return InstantOutcome(aid, kind, ActionStatus.FAILED, f"{kind!r} is not supported")
-        status, why = handler(action, t)
-        self._ctx = add_instant_action(self._ctx, action, status)
-        return InstantOutcome(aid, kind, status, why or f"{kind} {status.value.lower()}")
-
-    def _cancel(self, action: Action, t: float) -> InstantOutcome:
-        keep = self.config.uninterruptible
-        running = {a.action_id for a in self._runner.running() if a.action_type in keep}
-        decision = cancel_order(self._ctx, action, uninterruptible=frozenset(running),
-                                driving=self._driving)
-        self._ctx = decision.context
-        status = self._ctx.action_status(action.action_id) or ActionStatus.FAILED
-        if decision.accepted:
-            self._end_order_work(keep=frozenset(running),
-                                 errors=(AgentErrorType.NO_ROUTE, AgentErrorType.NAVIGATION))
-        return InstantOutcome(action.action_id, action.action_type, status, decision.reason)
-
+    # ------------------------------------------------------------- order work
     def _end_order_work(self, *, keep: frozenset[str], errors: Sequence[str]) -> None:
         """Stop driving to the old order's nodes and running its actions (but those in
         ``keep``), stop charging, and drop the ``errors`` that belonged to it."""
@@ -514,39 +435,6 @@ class AgentController:
         self._charging = False
         for kind in errors:
             self._clear_error(kind)
-
-    def _on_state_request(self, action: Action, t: float) -> tuple[ActionStatus, str | None]:
-        # FINISHED once communicated: the state this event triggers communicates it
-        return ActionStatus.FINISHED, None
-
-    def _on_factsheet_request(self, action: Action,
-                              t: float) -> tuple[ActionStatus, str | None]:
-        self.factsheet_requested = True
-        return ActionStatus.FINISHED, None
-
-    def _on_start_pause(self, action: Action, t: float) -> tuple[ActionStatus, str | None]:
-        # §6.8.1: no more driving; actions continue; the order resumes on stopPause
-        self._paused = True
-        return ActionStatus.FINISHED, None
-
-    def _on_stop_pause(self, action: Action, t: float) -> tuple[ActionStatus, str | None]:
-        if self._paused:
-            self._paused = False
-            self._fresh_plan()
-        return ActionStatus.FINISHED, None
-
-    def _on_start_charging(self, action: Action, t: float) -> tuple[ActionStatus, str | None]:
-        why = self._charging_problem(action)
-        if why is not None:
-            return ActionStatus.FAILED, why
-        self._charging = True
-        return ActionStatus.FINISHED, None
-
-    def _on_stop_charging(self, action: Action, t: float) -> tuple[ActionStatus, str | None]:
-        if self._charging:
-            self._charging = False
-            self._fresh_plan()
-        return ActionStatus.FINISHED, None
 
     def _charging_problem(self, action: Action) -> str | None:
         """Why charging cannot start here (reported as a chargingError), or None."""
@@ -651,9 +539,9 @@ class AgentController:
         off = abs(wrap_angle(math.atan2(d.y - self._y, d.x - self._x) - self._th))
         if off > self.fusion.turn_in_place_rad and abs(self._v) > self.fusion.creep_speed_mps:
             # a refuge far off the heading (often behind: the AGV drove on until it had to
-            # yield) is not reached by arcing at speed; in a 1 m aisle of the warehouse site
-            # that arc ran an AGV into a shelf. Stop first, along the arc it drives; the
-            # planner then turns on the spot towards the refuge
+            # yield) is not reached by arcing at speed; in a 1 m aisle that arc runs into
+            # the shelves. Stop first, along the arc it drives; the planner then turns on
+            # the spot towards the refuge
             return self._brake()
         if d.planner is None:
             d.planner = FusionPlanner(self.grid, (d.x, d.y, None), config=self.fusion,
@@ -740,7 +628,7 @@ class AgentController:
                 # block it for ever, so plan afresh with only what is sensed now
                 target.planner = None
                 self._no_path_since = t
-        elif decision.mode not in _RECOVERING:
+        elif decision.mode not in RECOVERING:
             self._watch_progress(decision, t)
         return (cmd.v, cmd.w)
 
@@ -755,7 +643,7 @@ class AgentController:
         """Stop as fast as the limits allow, along the arc the AGV drives (its present
         curvature): the arc the DWA chose is the one it knows it can stop on (admissible
         velocities), while braking straight ahead out of a bend (an order cancelled
-        in the turn) ran an AGV into a wall."""
+        in the turn) can run the AGV into a wall."""
         if self._v == 0.0 and self._w == 0.0:
             return (0.0, 0.0)  # standing: what limit_command would give, without its checks
         d = self.fusion.dwa
@@ -887,7 +775,7 @@ class AgentController:
                 hint="the planner retries; cancel the order if the way stays blocked"))
         elif before == "no-path":
             self._clear_error(AgentErrorType.NO_ROUTE)
-        if mode in _RECOVERING and before not in _RECOVERING:
+        if mode in RECOVERING and before not in RECOVERING:
             self.stuck_events += 1
             self._set_error(agent_error(
                 AgentErrorType.NAVIGATION, f"stuck on the way to node {node!r}: "
@@ -898,7 +786,7 @@ class AgentController:
                 AgentErrorType.NAVIGATION, f"gave up driving to node {node!r}: "
                 f"{decision.reason}", refs, level=ErrorLevel.FATAL,
                 hint="the AGV stands still; cancel the order and send a new one"))
-        elif before in _RECOVERING and mode not in _RECOVERING:
+        elif before in RECOVERING and mode not in RECOVERING:
             # recovered (tracking), or waiting for a way (no-path, reported on its own)
             self._clear_error(AgentErrorType.NAVIGATION)
 
@@ -965,135 +853,6 @@ class AgentController:
     def _clear_error(self, error_type: str) -> None:
         if self._errors.pop(error_type, None) is not None:
             self.state_event_pending = True
-
-    # -------------------------------------------------------------- messages
-    def _position(self) -> AgvPosition:
-        # a standing AGV reports one pose again and again: built once for it
-        pose = (self._x, self._y, self._th)
-        cached = self._last_position
-        if cached is None or cached[0] != pose:
-            cached = self._last_position = (pose, agv_position(*pose, self.map_id))
-        return cached[1]
-
-    def _velocity(self) -> Velocity:
-        twist = (self._v, self._w)
-        cached = self._last_velocity
-        if cached is None or cached[0] != twist:
-            # VDA 5050 gives velocity in the vehicle's frame: a unicycle has no sideways speed
-            cached = self._last_velocity = (twist, Velocity(vx=twist[0], vy=0.0,
-                                                            omega=twist[1]))
-        return cached[1]
-
-    def battery_percent(self) -> float:
-        """The charge in percent of the capacity."""
-        return self.energy.percent(self._battery_wh)
-
-    def state(self, t: float | None = None) -> State:
-        """The VDA 5050 state now (or stamped ``t`` s); clears ``state_event_pending``."""
-        stamp = self._t if t is None else t
-        header = self._headers.header(self.manufacturer, self.serial, Subtopic.STATE,
-                                      site_timestamp(stamp))
-        info = None
-        if self._hold is not None:
-            info = (Info(info_type="holding", info_description=self._hold,
-                         info_level=InfoLevel.INFO),)
-        position, velocity = self._position(), self._velocity()
-        battery = battery_state(self.battery_percent(), charging=self._charging)
-        new_base = self._new_base_request()
-        errors = tuple(self._errors.values())
-        # the order's part (the context is replaced, never changed, on every event), the
-        # loads, errors and flags: while they stay, the state is the last one restamped
-        rest = (errors, self._loads, info, self._paused, self._driving)
-        last = self._last_state
-        if last is not None and last[0] is self._ctx and last[1] == rest:
-            state = restamp_state(last[2], header, position=position, velocity=velocity,
-                                  battery=battery, new_base_request=new_base)
-        else:
-            state = build_state(
-                header, order=self._ctx, position=position, velocity=velocity,
-                battery=battery, driving=self._driving, loads=self._loads, errors=errors,
-                information=info, paused=self._paused, new_base_request=new_base)
-            self._last_state = (self._ctx, rest, state)
-        self.state_event_pending = False
-        return state
-
-    def visualization(self, t: float | None = None) -> Visualization:
-        """The VDA 5050 visualization message: pose and velocity."""
-        stamp = self._t if t is None else t
-        header = self._headers.header(self.manufacturer, self.serial, Subtopic.VISUALIZATION,
-                                      site_timestamp(stamp))
-        return build_visualization(header, position=self._position(), velocity=self._velocity())
-
-    def _new_base_request(self) -> bool:
-        """Near the end of the base with a horizon waiting for release (§6.10.3)."""
-        nodes = self._ctx.nodes
-        if not nodes or all(n.released for n in nodes):
-            return False
-        return self.remaining_m() <= self.config.new_base_distance_m
-
-    # ------------------------------------------------------------------ view
-    def remaining_path(self) -> npt.NDArray[np.float64]:
-        """(K, 2) m: from the AGV along the planned path to the present node, then straight
-        through the released nodes after it."""
-        parts = [np.array([[self._x, self._y]])]
-        decision = self._decision
-        if self._target is not None and decision is not None and len(decision.path):
-            parts.append(decision.path[decision.target_index:])
-        nodes = [(n.node_position.x, n.node_position.y) for n in self._ctx.nodes
-                 if n.released and n.node_position is not None]
-        if len(parts) > 1 and nodes:
-            nodes = nodes[1:]  # the planned path ends on the present node
-        if nodes:
-            parts.append(np.array(nodes, dtype=np.float64))
-        return np.vstack(parts)
-
-    def remaining_m(self) -> float:
-        """Length (m) of :meth:`remaining_path`."""
-        path = self.remaining_path()
-        return float(np.hypot(*np.diff(path, axis=0).T).sum()) if len(path) > 1 else 0.0
-
-    def status(self) -> str:
-        """One word for a viewer: idle, to_pickup, picking, to_dropoff, dropping, charging,
-        parking, yielding, stuck or error."""
-        if self._fatal:
-            return "error"
-        if self._hold is not None or self._paused:
-            return "yielding"
-        if self._mode == "no-path" or self._mode in _RECOVERING:
-            return "stuck"
-        if self._runner.active:  # asked every period by a runner: look only when it can matter
-            for action in self._runner.running():
-                if action.action_type == "pick":
-                    return "picking"
-                if action.action_type == "drop":
-                    return "dropping"
-        if self._charging:
-            return "charging"
-        if not self._ctx.executing:
-            return "idle"
-        ahead = {s.action_type for s in self._ctx.action_states
-                 if s.action_status is ActionStatus.WAITING
-                 and s.action_id not in self._ctx.instant_action_ids}
-        if "pick" in ahead:
-            return "to_pickup"
-        if self._loads or "drop" in ahead:
-            return "to_dropoff"
-        return "parking"
-
-    def view(self) -> AgvView:
-        """What a viewer shows of this AGV now."""
-        decision = self._decision
-        if self._detour is not None and not self._detour.done:
-            decision = self._detour.decision
-        traj = None
-        if decision is not None and decision.dwa is not None and (
-                self._target is not None or self._detour is not None):
-            traj = decision.dwa.trajectory[:, :2].copy()
-        return AgvView(
-            id=self.serial, x=self._x, y=self._y, theta=self._th, radius=self.radius_m,
-            v=self._v, w=self._w, status=self.status(), battery=self.battery_percent(),
-            job_id=self._ctx.order_id or None, loaded=bool(self._loads),
-            path=self.remaining_path() if self._ctx.nodes else None, trajectory=traj)
 
 
 def _parameter(action: Action, key: str) -> str | None:
