@@ -67,9 +67,9 @@ INSIDE_CREEP_M = 1e-9
 
 # At a wall's margin (within this fraction of the safety margin of it, either side) arcs may
 # dip this far below the margin: an AGV at rest right at it, its heading a hair towards the
-# wall, had no admissible forward arc (each starts along the heading and closes in), and the
-# heading term did not turn it away; it stood until its recovery gave up, and for good at a
-# lane's corner. Deeper than the floor so made, nothing may close in at all.
+# wall, would have no admissible forward arc (each starts along the heading and closes in),
+# and the heading term does not turn it away; it would stand until its recovery gave up, and
+# for good at a lane's corner. Deeper than the floor so made, nothing may close in at all.
 MARGIN_DIP_FRACTION = 0.4
 
 

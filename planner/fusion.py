@@ -32,15 +32,10 @@ What it does, in order:
    turning on the spot (the speed cap has slowed the AGV to a creep by then); in
    a tight spot (walls within 0.25 m of the guarded footprint) already one more
    than ``tight_turn_rad`` off, since creeping forward there only closes in.
-   An AGV at rest inside its safety margin by a wall, or within a margin of
-   its guard radius from a sensed obstacle at rest (a pallet), whose DWA would
-   have it stand (every forward arc starts along the heading and closes in on
-   the obstacle, and the heading term keeps it facing its target), first backs
-   out of the margin: it turns to the heading nearest its target within
-   ``_ESCAPE_CONE_RAD`` of the way its room (the smaller of the walls'
-   clearance and the gap to the nearest obstacle at rest) grows fastest, and
-   drives on to a point ``_ESCAPE_M`` along it until it is a margin clear of
-   the guard radius (or has gone that far, or ``_ESCAPE_S`` have passed).
+   An AGV at rest inside its safety margin by a wall or an obstacle at rest,
+   whose DWA would have it stand, first backs out of the margin; one that the
+   people cap holds at rest beside a person at rest first turns past them
+   (:mod:`planner.escapes`).
 4. Replans when an obstacle that has stayed (slower than ``static_speed_mps``)
    has blocked the path ahead for ``blocked_after_s``, stamping it into its own
    copy of the map (:class:`~planner.obstacle_memory.ObstacleMemory`, which
@@ -48,15 +43,10 @@ What it does, in order:
    ``off_path_m`` from the path. Replans are at least ``replan_retry_s`` apart.
    A blocked way with no way round is kept: the DWA stops short of the obstacle
    and the watchdog takes over.
-5. Watches progress (the remaining path length must fall by
-   ``stuck_progress_m`` every ``stuck_after_s``; a replan does not restart the
-   watch); when stuck it recovers in stages (wait, rotate, back off, replan),
-   the full sequence at most ``max_recoveries`` times in a row, then by waiting
-   ``blocked_retry_s`` and replanning, for as long as it takes: a blocked AGV
-   waits and replans, it does not give up on a way that may clear. A replan
-   that finds no way at all stops the AGV (``no-path``) and is retried every
-   ``replan_retry_s``. Only with ``give_up_after_s`` set does it give up
-   (``failed``) after that long without progress, saying why.
+5. Watches progress and recovers when stuck (:mod:`planner.fusion_watchdog`):
+   a blocked AGV waits and replans, it does not give up on a way that may
+   clear. A replan that finds no way at all stops the AGV (``no-path``) and is
+   retried every ``replan_retry_s``.
 
 Example::
 
@@ -74,6 +64,7 @@ from typing import Literal, NamedTuple
 import numpy as np
 import numpy.typing as npt
 
+from planner.angles import wrap_angle
 from planner.astar import SearchWorkspace, astar, improved_astar
 from planner.dwa import (
     DwaConfig,
@@ -87,6 +78,7 @@ from planner.dwa import (
     refine_grid,
 )
 from planner.errors import InvalidEndpointError, NoPathError, PlannerError
+from planner.escapes import ESCAPE_WHAT, PAST_PEOPLE_TURN_RAD, PAST_PEOPLE_WHAT, Escapes
 from planner.fusion_kernel import (
     agile_speed,
     clearance_at,
@@ -101,6 +93,7 @@ from planner.fusion_kernel import (
     threatened,
     yielding_stand_speed,
 )
+from planner.fusion_watchdog import Watchdog
 from planner.global_planner import snap_to_free
 from planner.grid import GridMap
 from planner.obstacle_memory import ObstacleMemory
@@ -119,34 +112,13 @@ __all__ = [
 _PASS_ANYWAY_M = 0.3
 # a new path that runs into a slow sensed obstacle is planned again round it this often
 _RESTAMPS = 3
-# out of a margin (3. of the module docstring): headings up to this far (rad) from the
-# room's steepest rise move away from the wall or obstacle to first order; the point driven
-# to lies this far (m) along the one chosen, given up after this long (s); the room's slope
-# is probed this far (m) either side (the refined field is bilinear in 0.25 m cells)
-_ESCAPE_CONE_RAD = math.radians(75.0)
-_ESCAPE_M = 0.6
-_ESCAPE_S = 15.0
-_ESCAPE_PROBE_M = 0.05
-_ESCAPE_WHAT = "out of a margin"
-# past a person at rest (see _heading_past_people): the angle (rad) beyond square to them,
-# and the heading error (rad) left to the DWA
-_PAST_PEOPLE_RAD = math.radians(6.0)
-_PAST_PEOPLE_TURN_RAD = math.radians(2.0)
-_PAST_PEOPLE_WHAT = "past a person at rest"
 _NO_ROWS = np.zeros((0, 5))
 _NO_ROWS.setflags(write=False)
 _NO_OBSTACLES = Obstacles.none()
-_TWO_PI = 2.0 * math.pi
 
 Mode = Literal["tracking", "aligning", "arrived", "waiting", "rotating", "backing-off",
                "no-path", "failed"]
 _RECOVERING = ("waiting", "rotating", "backing-off")
-
-
-def _wrap(a: float) -> float:
-    """``a`` (rad) wrapped into [-pi, pi) (:func:`planner.kinematics.wrap_angle`, in Python:
-    a compiled call costs more than the arithmetic here)."""
-    return (a + math.pi) % _TWO_PI - math.pi
 
 
 @dataclass(frozen=True)
@@ -177,7 +149,7 @@ class FusionConfig:
     contact is then a person walking into a standing AGV (see
     :func:`planner.fusion_kernel.agile_speed`); an AGV that cap holds at rest beside a
     person at rest whom its way passes abeam first turns on the spot, the least it can,
-    to put them behind (:meth:`FusionPlanner._heading_past_people`).
+    to put them behind (:meth:`planner.escapes.Escapes._heading_past_people`).
     ``walker_radius_m``: the size (m, margin included) of a person who may step out from
     a walkway a wall hides (see the planner's ``walkways``).
     """
@@ -293,7 +265,7 @@ class FusionCommand(NamedTuple):
     decision: Decision
 
 
-class FusionPlanner:
+class FusionPlanner(Watchdog, Escapes):
     """A stateful controller for one AGV driving to one goal; see the module docstring.
 
     Args:
@@ -470,22 +442,22 @@ class FusionPlanner:
         cap = self._people_cap(x, y, th, obs, rows, self._speed_cap(here, remaining))
         if final and d_goal <= cfg.approach_radius_m and self._clear_around(x, y, rows):
             return self._approach(here, vel, cap, remaining, events)
-        bearing = _wrap(math.atan2(ty - y, tx - x) - th)
+        bearing = wrap_angle(math.atan2(ty - y, tx - x) - th)
         tight = self._clearance(x, y) < dwa.guard_radius + 0.25
         limit = cfg.tight_turn_rad if tight else cfg.turn_in_place_rad
         if cap <= cfg.creep_speed_mps and abs(v) <= cfg.creep_speed_mps and escape is None \
                 and obs.agility is not None and not self._moving_near(x, y, rows):
             aside = self._heading_past_people(x, y, th, th + bearing, rows, obs.agility,
                                               limit)
-            if aside is not None and abs(_wrap(aside - th)) > _PAST_PEOPLE_TURN_RAD:
-                return self._turn_towards(here, vel, _wrap(aside - th), remaining, events,
-                                          towards=_PAST_PEOPLE_WHAT)
+            if aside is not None and abs(wrap_angle(aside - th)) > PAST_PEOPLE_TURN_RAD:
+                return self._turn_towards(here, vel, wrap_angle(aside - th), remaining, events,
+                                          towards=PAST_PEOPLE_WHAT)
         if (abs(bearing) > limit and abs(v) <= cfg.creep_speed_mps
                 and not self._moving_near(x, y, rows)):
             # a DWA scores the heading at the end of its rollouts and, with the yaw rate it
             # has now, may go the long way round; a circle turns on the spot, the short way
             return self._turn_towards(here, vel, bearing, remaining, events,
-                                      towards=None if escape is None else _ESCAPE_WHAT)
+                                      towards=None if escape is None else ESCAPE_WHAT)
         # a rollout that comes this close to the current target has done its job: its
         # heading there is scored against the next target (not so far out that it cuts
         # the corner the target stands at)
@@ -503,11 +475,11 @@ class FusionPlanner:
                 and not self._moving_near(x, y, rows):
             escape = self._begin_escape(x, y, target, rows, t, events)
             if escape is not None:
-                bearing = _wrap(math.atan2(escape[1] - y, escape[0] - x) - th)
+                bearing = wrap_angle(math.atan2(escape[1] - y, escape[0] - x) - th)
                 return self._turn_towards(here, vel, bearing, remaining, events,
-                                          towards=_ESCAPE_WHAT)
+                                          towards=ESCAPE_WHAT)
         if escape is not None:
-            reason = res.stop_reason or f"DWA {_ESCAPE_WHAT}"
+            reason = res.stop_reason or f"DWA {ESCAPE_WHAT}"
         else:
             reason = res.stop_reason or f"DWA towards path node {self._index}"
         return FusionCommand(res.v, res.w, self._decision("tracking", reason, target,
@@ -519,112 +491,6 @@ class FusionPlanner:
         dwa = self.config.dwa
         return threatened(x, y, rows, dwa.predict_time, dwa.robot_radius + 0.5,
                           self.config.static_speed_mps)
-
-    # ---------------------------------------------------------------- escape
-    def _standing(self, rows: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
-        """The sensed obstacles at rest (slower than ``static_speed_mps``) among ``rows``."""
-        if len(rows) == 0:
-            return rows
-        return rows[np.hypot(rows[:, 2], rows[:, 3]) <= self.config.static_speed_mps]
-
-    def _room(self, x: float, y: float, standing: npt.NDArray[np.float64]) -> float:
-        """The smaller of the walls' clearance and the gap to the nearest standing sensed
-        obstacle's edge at (x, y) (m, both from the centre): what backing out grows."""
-        return min(self._clearance(x, y), nearest_gap(x, y, standing))
-
-    def _in_a_margin(self, x: float, y: float, rows: npt.NDArray[np.float64]) -> bool:
-        """Whether the AGV is inside its safety margin by a wall, or within a margin of its
-        guarded footprint from a standing sensed obstacle. The DWA lets an arc dip a little
-        under a wall's margin (``MARGIN_DIP_FRACTION``), not under a sensed obstacle's: an
-        AGV at rest 0.011 m outside the guard radius of a pallet's corner, its target on
-        the far side of it, scored standing (the gap it keeps) above every arc that closes
-        in by a hair, and stood (40 AGVs, seed 7, at bc85b39)."""
-        dwa = self.config.dwa
-        return (self._clearance(x, y) < dwa.guard_radius
-                or nearest_gap(x, y, self._standing(rows)) < dwa.guard_radius
-                + dwa.safety_margin)
-
-    def _begin_escape(self, x: float, y: float, target: tuple[float, float],
-                      rows: npt.NDArray[np.float64], t: float,
-                      events: list[str]) -> tuple[float, float] | None:
-        """Start backing out of a margin (see the module docstring, 3.); the point to drive
-        to, or None where the room (:meth:`_room`) has no direction to grow in."""
-        standing = self._standing(rows)
-        h = _ESCAPE_PROBE_M
-        gx = self._room(x + h, y, standing) - self._room(x - h, y, standing)
-        gy = self._room(x, y + h, standing) - self._room(x, y - h, standing)
-        if math.hypot(gx, gy) < 1e-6:
-            return None
-        up = math.atan2(gy, gx)
-        off = _wrap(math.atan2(target[1] - y, target[0] - x) - up)
-        heading = up + min(max(off, -_ESCAPE_CONE_RAD), _ESCAPE_CONE_RAD)
-        c, s = math.cos(heading), math.sin(heading)
-        here = self._room(x, y, standing)
-        # the first steps must gain room; what lies farther on is the DWA's to avoid
-        if self._room(x + 2.0 * h * c, y + 2.0 * h * s, standing) <= here:
-            return None
-        ex, ey = x + _ESCAPE_M * c, y + _ESCAPE_M * s
-        self._escape = (ex, ey, x, y, t)
-        what = "a wall" if self._clearance(x, y) <= here else "an obstacle at rest"
-        events.append(f"inside the margin by {what} ({here:.3f} m): "
-                      f"backing out towards ({ex:.2f}, {ey:.2f})")
-        return ex, ey
-
-    def _escape_point(self, x: float, y: float, rows: npt.NDArray[np.float64],
-                      t: float) -> tuple[float, float] | None:
-        """The point an escape from a margin drives to, or None (none, or over)."""
-        if self._escape is None:
-            return None
-        ex, ey, x0, y0, t0 = self._escape
-        dwa = self.config.dwa
-        if (self._room(x, y, self._standing(rows)) >= dwa.guard_radius + dwa.safety_margin
-                or math.hypot(x - x0, y - y0) >= _ESCAPE_M or t - t0 > _ESCAPE_S):
-            self._escape = None
-            return None
-        return ex, ey
-
-    # ---------------------------------------------------------------- people
-    def _holding_people(self, x: float, y: float, heading: float,
-                        rows: npt.NDArray[np.float64],
-                        agility: npt.NDArray[np.float64]) -> list[float]:
-        """The bearings (rad) of the agile obstacles at rest whose speed cap
-        (:func:`~planner.fusion_kernel.agile_speed`, one at a time) holds the AGV at
-        (x, y), facing ``heading``, to a creep."""
-        cfg = self.config
-        dwa = cfg.dwa
-        at_rest = np.hypot(rows[:, 2], rows[:, 3]) <= cfg.static_speed_mps
-        return [math.atan2(rows[o, 1] - y, rows[o, 0] - x)
-                for o in np.flatnonzero(at_rest & (agility > 0.0))
-                if agile_speed(x, y, heading, rows[o:o + 1], agility[o:o + 1],
-                               dwa.robot_radius, cfg.agile_margin_m, cfg.agile_yield_m,
-                               dwa.max_accel, dwa.control_period, dwa.max_speed)
-                <= cfg.creep_speed_mps]
-
-    def _heading_past_people(self, x: float, y: float, heading: float, towards: float,
-                             rows: npt.NDArray[np.float64], agility: npt.NDArray[np.float64],
-                             limit: float) -> float | None:
-        """The heading (rad) nearest ``towards`` (the target's bearing) that puts every
-        person at rest who holds the AGV still, facing ``heading`` or ``towards``, at least
-        ``_PAST_PEOPLE_RAD`` behind its centre line, where the cap sets no limit; None
-        when nobody holds it so, or no heading within ``limit`` of the target clears them.
-
-        The cap, from the heading of the moment, holds an AGV still that came to rest at
-        its margin from a person at rest whom its path passes abeam: with the target a
-        hair ahead of square to the person, every forward arc closes in on them (20 AGVs,
-        seed 5, at bc85b39: 120 s beside the pause spot at a walkway's end, one person
-        after another standing there)."""
-        held = sorted(set(self._holding_people(x, y, heading, rows, agility)
-                          + self._holding_people(x, y, towards, rows, agility)))
-        if not held:
-            return None
-        clear = 0.5 * math.pi + _PAST_PEOPLE_RAD
-        best: float | None = None
-        for h in [towards] + [b + side * clear for b in held for side in (1.0, -1.0)]:
-            off = abs(_wrap(h - towards))
-            if off <= limit and all(abs(_wrap(h - o)) >= clear - 1e-9 for o in held) \
-                    and (best is None or off < abs(_wrap(best - towards))):
-                best = h
-        return best
 
     def _in_grid_frame(self, points: npt.NDArray[np.float64] | None
                        ) -> npt.NDArray[np.float64] | None:
@@ -806,8 +672,8 @@ class FusionPlanner:
         successor is not in sight from the AGV: an AGV pushed aside into a bay (by
         people, by another AGV) stands off the free cells, its plan's first target is
         the free cell beside it, and the straight way on from where it stands grazes
-        the bay's corner. Aimed past that target, the DWA found every forward arc
-        closing in on the corner and the AGV stood for the rest of the shift.
+        the bay's corner. Aimed past that target, the DWA finds every forward arc
+        closing in on the corner and the AGV stands for good.
         """
         path = self._path
         need = self.config.dwa.guard_radius
@@ -828,8 +694,8 @@ class FusionPlanner:
                   successor: npt.NDArray[np.float64], need: float) -> bool:
         """Whether a close target still helps: the successor is in sight from it, and it
         lies ahead of the AGV on the way there (one the AGV has overshot lies behind:
-        kept, the AGV turned back to it, the DWA turned on to the successor, and the two
-        dithered at a lane's end)."""
+        kept, the AGV would turn back to it, the DWA on to the successor, and the two
+        dither at a lane's end)."""
         ahead = ((target[0] - x) * (successor[0] - target[0])
                  + (target[1] - y) * (successor[1] - target[1])) > 0.0
         return ahead and self._segment_clear(target, successor, need)
@@ -875,109 +741,6 @@ class FusionPlanner:
                                 cfg.goal_tolerance_m, cfg.creep_speed_mps, dwa.max_accel,
                                 dwa.max_yaw_rate, cfg.corner_error_m, self._top_speed))
 
-    # ------------------------------------------------------------ watchdog
-    def _watchdog(self, remaining: float, t: float,
-                  events: list[str]) -> Literal["moving", "stuck", "failed"]:
-        """Whether the AGV is moving on, stuck now (and a recovery begins) or to give up
-        (mode ``failed`` set)."""
-        cfg = self.config
-        if remaining < self._best_remaining - cfg.stuck_progress_m:
-            self._best_remaining = remaining
-            self._best_time = self._progress_time = t
-            self._streak = 0
-            return "moving"
-        if t - self._best_time < cfg.stuck_after_s:
-            return "moving"
-        if self._gave_up(t, remaining, events):
-            return "failed"
-        self._recoveries += 1
-        self._streak += 1
-        full = self._streak <= cfg.max_recoveries
-        events.append(f"stuck: the remaining path fell by less than {cfg.stuck_progress_m} m "
-                      f"in {t - self._best_time:.1f} s ("
-                      + (f"recovery {self._streak} of {cfg.max_recoveries}" if full else
-                         f"blocked: waiting {cfg.blocked_retry_s:.0f} s, then replanning")
-                      + ")")
-        return "stuck"
-
-    def _gave_up(self, t: float, remaining: float, events: list[str]) -> bool:
-        """With ``give_up_after_s`` set, give up (mode ``failed``) after that long without
-        progress; whether it did."""
-        limit = self.config.give_up_after_s
-        if limit is None or t - self._progress_time < limit:
-            return False
-        self._mode = "failed"
-        self._failed_reason = (f"gave up: no progress for {t - self._progress_time:.0f} s "
-                               f"(stuck {self._recoveries} times), {remaining:.1f} m from "
-                               f"the goal")
-        events.append(self._failed_reason)
-        return True
-
-    def _recover(self, pose: tuple[float, float, float], vel: tuple[float, float],
-                 rows: npt.NDArray[np.float64], t: float, remaining: float,
-                 events: list[str]) -> FusionCommand:
-        cfg = self.config
-        x, y, th = pose
-        elapsed = t - self._phase_start
-        full = self._streak <= cfg.max_recoveries
-        if self._mode == "waiting":
-            if full and elapsed < cfg.wait_s:
-                return self._command(pose, vel, (0.0, 0.0), "waiting",
-                                     "recovery 1/3: waiting for the way to clear", events)
-            if not full and elapsed < cfg.blocked_retry_s:
-                return self._command(pose, vel, (0.0, 0.0), "waiting",
-                                     "blocked: waiting for the way to clear, then replanning",
-                                     events)
-            if full:
-                self._mode, self._phase_start = "rotating", t
-                events.append("recovery: rotating")
-                elapsed = 0.0
-        if self._mode == "rotating":
-            if elapsed < cfg.rotate_s:
-                tx, ty = self._path[self._index]
-                bearing = _wrap(math.atan2(ty - y, tx - x) - th)
-                w_cmd = math.copysign(0.5 * cfg.dwa.max_yaw_rate, bearing if bearing else 1.0)
-                return self._command(pose, vel, (0.0, w_cmd), "rotating",
-                                     "recovery 2/3: rotating in place to look around", events)
-            self._mode, self._phase_start = "backing-off", t
-            self._back_from = (x, y)
-            events.append("recovery: backing off")
-        if self._mode == "backing-off":
-            assert self._back_from is not None
-            moved = math.hypot(x - self._back_from[0], y - self._back_from[1])
-            if moved < cfg.back_off_m and self._room_behind(pose, rows) \
-                    and t - self._phase_start < cfg.back_off_m / max(
-                        cfg.back_off_speed_mps, 1e-3) + 2.0:
-                return self._command(pose, vel, (-cfg.back_off_speed_mps, 0.0), "backing-off",
-                                     "recovery 3/3: backing off", events)
-            if abs(vel[0]) > 1e-3:  # come to rest before planning again
-                return self._command(pose, vel, (0.0, 0.0), "backing-off",
-                                     "recovery 3/3: stopping after backing off", events)
-        self._mode = "tracking"
-        blocker = -1 if len(rows) == 0 or len(self._path) == 0 else first_blocking(
-            x, y, self._path, self._index, rows, cfg.static_speed_mps,
-            cfg.blocked_lookahead_m, cfg.dwa.robot_radius)
-        found = self._replan((x, y), rows, t, events, "after recovery", blocker=blocker)
-        # a new window after a recovery: it moved the AGV, and the plan is new
-        self._best_remaining, self._best_time = self._remaining(x, y), t
-        if not found and self.mode == "no-path":
-            return self._command(pose, vel, (0.0, 0.0), "no-path", self._failed_reason, events)
-        return self._command(pose, vel, (0.0, 0.0), "tracking", "recovered: replanned", events)
-
-    def _room_behind(self, pose: tuple[float, float, float],
-                     rows: npt.NDArray[np.float64]) -> bool:
-        """Whether backing off is free: a footprint's length behind is clear of walls and
-        sensed obstacles, and the next few centimetres back do not close in on a wall
-        already near."""
-        x, y, th = pose
-        r_fp = self.config.dwa.guard_radius
-        c, s = math.cos(th), math.sin(th)
-        bx, by = x - 2.0 * r_fp * c, y - 2.0 * r_fp * s
-        here = self._clearance(x, y)
-        return (self._clearance(bx, by) > r_fp
-                and self._clearance(x - 0.05 * c, y - 0.05 * s) >= min(here, r_fp + 0.05)
-                and nearest_gap(bx, by, rows) > r_fp)
-
     # ------------------------------------------------------------ goal
     def _clear_around(self, x: float, y: float, rows: npt.NDArray[np.float64]) -> bool:
         """Nothing sensed near and the walls not close: the last metre needs no DWA."""
@@ -1003,7 +766,7 @@ class FusionPlanner:
                   remaining: float, events: list[str]) -> FusionCommand:
         """The last metre: turn towards the goal and roll in (a DWA orbits near goals)."""
         x, y, th = pose
-        bearing = _wrap(math.atan2(self.goal[1] - y, self.goal[0] - x) - th)
+        bearing = wrap_angle(math.atan2(self.goal[1] - y, self.goal[0] - x) - th)
         v_cmd = cap * max(0.0, math.cos(bearing))
         w_cmd = max(-self.config.dwa.max_yaw_rate, min(self.config.dwa.max_yaw_rate,
                                                        2.0 * bearing))
@@ -1014,7 +777,7 @@ class FusionPlanner:
                remaining: float, events: list[str]) -> FusionCommand:
         cfg = self.config
         self._mode = "aligning"
-        err = 0.0 if self.goal_heading is None else _wrap(self.goal_heading - pose[2])
+        err = 0.0 if self.goal_heading is None else wrap_angle(self.goal_heading - pose[2])
         still = abs(vel[0]) <= cfg.arrive_speed_mps
         if abs(err) <= cfg.heading_tolerance_rad and still:
             self._mode = "arrived"
