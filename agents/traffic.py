@@ -17,7 +17,8 @@ Each :class:`TrafficAgent` looks a few metres ahead along its own path, every
   yielding AGV that stands clear of the winner's path waits where it is
   (stopping short of the conflict); one that stands in the winner's way
   leaves it for a refuge nearby and waits there. One that finds no refuge
-  says so in its intent, and the winner yields instead.
+  says so in its intent, and the winner yields instead. The conflict rules are
+  in :mod:`agents.conflicts`, the search for a refuge in :mod:`agents.refuges`.
 - **Being blocked.** An AGV that should drive but has not moved for
   ``blocked_after_s`` reports the AGVs just ahead of it as blocking it.
 
@@ -58,13 +59,14 @@ import numpy as np
 import numpy.typing as npt
 from scipy import ndimage
 
+from agents.conflicts import ConflictRules, Episode
 from agents.controller import AgentController
-from agents.traffic_kernel import closest_approach, far_from_polyline, polyline_prefix
+from agents.refuges import find_refuge
+from agents.traffic_kernel import polyline_prefix
 from fleet.polygon_kernel import points_in_polygon
 from fleet.protocol.vda5050 import Action, ActionStatus
 from fleet.site import Site
 from fleet.traffic_rules import Rank, ZoneGeometry, rank_key
-from planner.distance_field import distance_field
 from planner.grid import GridMap
 
 __all__ = [
@@ -107,8 +109,7 @@ class TrafficConfig:
     ring_m: float = 1.5            # a pathless AGV is blocked by those this close (gap)
     evacuation_s: float = 20.0     # a deadlock's refuge is kept this long, whatever else
     # no refuge this close to a walkway's end, where people stop: they wait there for an
-    # AGV in their way, and the AGV, its way out full of people, walls itself in (20 AGVs,
-    # seed 4: one stood four hours in a press operators' niche off lane-P1-P2)
+    # AGV in their way, and the AGV, its way out full of people, walls itself in
     people_stop_m: float = 1.5
 
     def __post_init__(self) -> None:
@@ -221,14 +222,7 @@ class LeaseOps:
 
 
 @dataclass
-class _Episode:
-    winner: str
-    since: float
-    last_seen: float
-
-
-@dataclass
-class TrafficAgent:
+class TrafficAgent(ConflictRules):
     """The traffic layer of one AGV, around its controller (see the module docstring)."""
 
     controller: AgentController
@@ -240,7 +234,7 @@ class TrafficAgent:
     waits_for: tuple[str, ...] = ()
     _order_id: str = ""
     _waiting_since: float | None = None
-    _episodes: dict[str, _Episode] = field(default_factory=dict)
+    _episodes: dict[str, Episode] = field(default_factory=dict)
     _held: set[str] = field(default_factory=set)
     _last_eval: float = -math.inf
     _still_since: float = math.inf
@@ -348,7 +342,7 @@ class TrafficAgent:
             if blocked is None and self._mode != "go":
                 self._start(t, "go", "", None)
             elif blocked is not None and self._mode != "refuge":
-                spot = self._refuge(me, blocked)
+                spot = self._refuge(me, [blocked])
                 if spot is not None:
                     self._start(t, "refuge", f"clearing the way for {blocked.id}", spot)
             self.waits_for = ()
@@ -374,7 +368,7 @@ class TrafficAgent:
                     holders = [p for p in others if p.zones_held & self._wanted]
                     if any(self._in_route_of(me, p) for p in holders):
                         clear = reason + " clear of " + ", ".join(p.id for p in holders)
-                        goal = None if self._going(clear) else self._refuge_from(me, holders)
+                        goal = None if self._going(clear) else self._refuge(me, holders)
                         if goal is not None or self._going(clear):
                             decision, reason = "refuge", clear
         if self._evacuating(t):
@@ -394,7 +388,7 @@ class TrafficAgent:
             waits.add(peer.id)
             if kind == "refuge":
                 why = f"yielding to {peer.id}"
-                found = None if self._going(why) else self._refuge(me, peer)
+                found = None if self._going(why) else self._refuge(me, [peer])
                 if found is not None or self._going(why):
                     decision, reason, goal = "refuge", why, found
                     self._no_refuge = False
@@ -430,7 +424,7 @@ class TrafficAgent:
         """Go to a refuge clear of ``away_from``'s paths (the dispatcher breaks a deadlock,
         or moves an AGV that finds no route); False if none is within reach."""
         me = self.intent(t)
-        goal = self._refuge_from(me, list(away_from.values()))
+        goal = self._refuge(me, list(away_from.values()))
         if goal is None:
             return False
         self._start(t, "refuge", "sent to a refuge clear of " + ", ".join(sorted(away_from))
@@ -465,6 +459,10 @@ class TrafficAgent:
         else:
             assert goal is not None
             ctl.detour(goal[0], goal[1], reason)
+
+    def _refuge(self, me: Intent, away: list[Intent]) -> tuple[float, float] | None:
+        """:func:`~agents.refuges.find_refuge` on this agent's map, clear of ``away``."""
+        return find_refuge(self.tmap, self.config, me, away)
 
     def _stopping_distance(self) -> float:
         v = abs(self.controller.velocity[0])
@@ -522,218 +520,6 @@ class TrafficAgent:
             if not served and self.leases is not None:
                 self.leases.release(self.id, name)
 
-    # ------------------------------------------------------------ conflicts
-    def _conflict(self, me: Intent, peer: Intent, t: float
-                  ) -> tuple[Literal["hold", "refuge"], float] | None:
-        """None when ``peer`` is no conflict or I have the way; otherwise what I must do
-        (hold short, or clear its way) and how far along my path the conflict is (m).
-
-        A conflict ends ``clear_after_s`` after its geometry has gone, so that a yielding
-        AGV does not start again the moment the winner's path moves off its own."""
-        episode = self._episodes.get(peer.id)
-        found = self._geometry(me, peer)
-        if found is None:
-            if episode is None or t - episode.last_seen >= self.config.clear_after_s:
-                self._episodes.pop(peer.id, None)
-                return None
-            where_s = math.inf
-        else:
-            where_s = found
-        if episode is None:
-            episode = self._episodes[peer.id] = _Episode(self._first(me, peer), t, t)
-        if found is not None:
-            episode.last_seen = t
-        # rank decides once, but leases always: whoever holds a zone the other waits for
-        # goes first; then one standing on the other's goal leaves first, busy or idle (a
-        # drop has made it idle while it still dwells there: coming on meanwhile wedged
-        # both in the station's bay); an idle AGV otherwise always gives way
-        if peer.zones_held & self._wanted:
-            episode.winner = peer.id
-        elif self._held & peer.zones_wanted:
-            episode.winner = self.id
-        elif (on_goal := self._goal_stander(me, peer)) is not None:
-            episode.winner = on_goal
-        elif not peer.active:
-            episode.winner = self.id
-        if episode.winner == self.id and peer.no_refuge and peer.yielding_to == self.id and \
-                peer.active:
-            episode.winner = peer.id           # it cannot clear my way: I give way instead
-        elif episode.winner == peer.id and peer.yielding_to == self.id and not (
-                peer.zones_held & self._wanted):
-            # each yields to the other (their episodes began at different times, with other
-            # ranks): decide again from this period's intents, which both sides see alike
-            episode.winner = self._first(me, peer)
-        if episode.winner == self.id:
-            return None
-        if self._in_route_of(me, peer) or (peer.active and len(peer.path) < 2
-                                           and self._near(me, peer)):
-            # (it finds no way out while I stand close around it: make room)
-            return "refuge", 0.0
-        if self._on_goal_of(peer, me):
-            # hold back far enough for it to come out past me: held 1 m short of it, the
-            # next AGV for a station's bay stood in the bay's mouth and walled it in
-            where_s -= 2.0 * (me.radius + peer.radius) + self.config.gap_m
-        return "hold", where_s
-
-    def _first(self, me: Intent, peer: Intent) -> str:
-        """Who of the two goes first: the one that stands on the other's goal (it has to
-        leave before the other can arrive: a docked AGV and the next one for its dock),
-        otherwise the higher rank. Both sides decide alike from the same two intents."""
-        on_goal = self._goal_stander(me, peer)
-        if on_goal is not None:
-            return on_goal
-        return me.id if me.rank < peer.rank else peer.id
-
-    def _goal_stander(self, me: Intent, peer: Intent) -> str | None:
-        """The one of the two that stands on the other's goal, or None: neither, or each
-        on the other's (two AGVs swapping places; rank decides that)."""
-        peer_on_mine, me_on_peers = self._on_goal_of(peer, me), self._on_goal_of(me, peer)
-        if peer_on_mine == me_on_peers:
-            return None
-        return peer.id if peer_on_mine else me.id
-
-    def _on_goal_of(self, stander: Intent, mover: Intent) -> bool:
-        """Whether ``stander`` stands where ``mover``'s route ends, that route ending at its
-        goal (shorter than ``route_m``): so close that the two footprints would overlap
-        with the mover there. (With the traffic gap on top, a neighbour parked 0.2 m off
-        its own spot, 1.5 m along an overflow strip, stood on the next spot.)"""
-        route = mover.route
-        if len(route) < 2:
-            return False
-        end = route[-1]
-        if math.hypot(stander.x - end[0], stander.y - end[1]) >= (
-                stander.radius + mover.radius):
-            return False
-        return float(np.hypot(*np.diff(route, axis=0).T).sum()) < self.config.route_m - 1e-6
-
-    def _in_route_of(self, me: Intent, peer: Intent) -> bool:
-        """Whether I stand where ``peer`` is about to drive."""
-        theirs = peer.route if len(peer.route) >= 2 else np.array([[peer.x, peer.y]])
-        close = closest_approach(np.array([[me.x, me.y]]), theirs)
-        return close is not None and close[0] < me.radius + peer.radius + self.config.gap_m
-
-    def _geometry(self, me: Intent, peer: Intent) -> float | None:
-        """How far along my path (m) the peer's path conflicts with mine, or None: too far
-        apart, room to pass there, or one following the other."""
-        reach = self.config.lookahead_m * 2 + me.radius + peer.radius + 2.0
-        if math.hypot(peer.x - me.x, peer.y - me.y) > reach:
-            return None
-        if self._on_goal_of(peer, me):
-            # it stands where I am to stop: no room to pass there, however wide the floor
-            # (a station's bay takes two AGVs side by side, but not two on one spot)
-            at = closest_approach(me.path, np.array([[peer.x, peer.y]]))
-            return at[1] if at is not None else 0.0
-        room = me.radius + peer.radius + self.config.gap_m
-        a, b = me.box, peer.box
-        if (a[0] - b[2] >= room or b[0] - a[2] >= room or a[1] - b[3] >= room
-                or b[1] - a[3] >= room):
-            return None     # the boxes are this far apart: so are the paths
-        theirs = peer.path if len(peer.path) >= 2 else np.array([[peer.x, peer.y]])
-        close = closest_approach(me.path, theirs)
-        if close is None or close[0] >= room or not self._narrow(close[3], me, peer) or (
-                len(peer.path) >= 2 and _following(close[4], close[5])):
-            return None
-        return close[1]
-
-    def _narrow(self, point: FloatArray, me: Intent, peer: Intent) -> bool:
-        """Whether two AGVs could not pass each other side by side at ``point``."""
-        return self.tmap.half_width_at(float(point[0]), float(point[1])) < (
-            me.radius + peer.radius + self.config.gap_m / 2)
-
-    def _blocking_whom(self, me: Intent, others: list[Intent]) -> Intent | None:
-        """The active AGV whose route I (without an order) block where it cannot pass me:
-        where the floor is too narrow, or at its end (I stand on its goal)."""
-        here = np.array([[me.x, me.y]])
-        for peer in others:
-            if not peer.active or len(peer.route) < 2 or math.hypot(
-                    peer.x - me.x, peer.y - me.y) > self.config.route_m + 2 * me.radius:
-                continue
-            close = closest_approach(here, peer.route)
-            if (close is not None and close[0] < me.radius + peer.radius + self.config.gap_m
-                    and (self._narrow(close[3], me, peer) or self._on_goal_of(me, peer))):
-                return peer
-        return None
-
-    def _near(self, me: Intent, peer: Intent) -> bool:
-        """Whether ``peer``'s footprint is within ``ring_m`` of mine."""
-        return math.hypot(peer.x - me.x, peer.y - me.y) < (
-            me.radius + peer.radius + self.config.ring_m)
-
-    def _around(self, me: Intent, others: list[Intent]) -> set[str]:
-        """The AGVs within ``ring_m`` of my footprint."""
-        return {peer.id for peer in others if self._near(me, peer)}
-
-    def _just_ahead(self, me: Intent, others: list[Intent]) -> set[str]:
-        """The AGVs that block a standing AGV: those just ahead along its path; with no
-        path at all (its planner finds none: the others wall it in, or stand on its goal)
-        every AGV close around it, so that the wait-for graph sees the ring."""
-        near = self._around(me, others)
-        if len(me.path) < 2:
-            return near
-        heading = me.path[1] - me.path[0]
-        norm = float(np.hypot(*heading))
-        if norm < 1e-9:
-            return near
-        hx, hy = heading / norm
-        return {peer.id for peer in others if peer.id in near
-                and math.hypot(peer.x - me.x, peer.y - me.y) < me.radius + peer.radius + 1.0
-                and (peer.x - me.x) * hx + (peer.y - me.y) * hy > 0}
-
-    # --------------------------------------------------------------- refuges
-    def _refuge(self, me: Intent, winner: Intent) -> tuple[float, float] | None:
-        return self._refuge_from(me, [winner])
-
-    def _refuge_from(self, me: Intent, away: list[Intent]) -> tuple[float, float] | None:
-        """The nearest reachable free point (by path length, within ``refuge_radius_m``)
-        clear of every ``away`` AGV's route and position, outside zones and at least
-        ``people_stop_m`` from where people stop; a point in a passage too narrow for others
-        to pass counts ``narrow_penalty_m`` farther."""
-        grid = self.tmap.plan_grid
-        res = grid.resolution
-        start = grid.world_to_cell(me.x, me.y)
-        if not grid.in_bounds(*start):
-            return None
-        # work in a window around the AGV: a refuge is never farther than the radius
-        span = math.ceil((self.config.refuge_radius_m + 1.0) / res)
-        x0, y0 = max(start[0] - span, 0), max(start[1] - span, 0)
-        x1, y1 = min(start[0] + span + 1, grid.width), min(start[1] + span + 1, grid.height)
-        blocked = np.array(grid.blocked[y0:y1, x0:x1], copy=True)
-        ys, xs = np.indices(blocked.shape)
-        cx = np.asarray((xs + x0 + 0.5) * res + grid.origin[0], dtype=np.float64)
-        cy = np.asarray((ys + y0 + 0.5) * res + grid.origin[1], dtype=np.float64)
-        # the others' footprints are walls for the way there
-        for peer in away:
-            blocked |= np.hypot(cx - peer.x, cy - peer.y) < me.radius + peer.radius
-        blocked[start[1] - y0, start[0] - x0] = False
-        window = GridMap.from_blocked(blocked, resolution=res, origin=(0.0, 0.0, 0.0))
-        dist = distance_field(window, (start[0] - x0, start[1] - y0))
-        ok = np.isfinite(dist) & (dist <= self.config.refuge_radius_m)
-        # the clearance tests only for the cells within reach (a fraction of the window)
-        candidates = np.flatnonzero(ok)
-        px, py = cx.ravel()[candidates], cy.ravel()[candidates]
-        keep = np.ones(len(candidates), dtype=bool)
-        room = me.radius + self.config.gap_m
-        for peer in away:
-            pts = peer.route if len(peer.route) >= 2 else np.array([[peer.x, peer.y]])
-            keep &= far_from_polyline(px, py, pts, room + peer.radius)
-        for sx, sy in self.tmap.people_stops:
-            keep &= np.hypot(px - sx, py - sy) >= self.config.people_stop_m
-        for zone in self.tmap.zones:
-            box = (keep & (px >= zone.lo[0] - me.radius) & (px <= zone.hi[0] + me.radius)
-                   & (py >= zone.lo[1] - me.radius) & (py <= zone.hi[1] + me.radius))
-            if box.any():
-                idx = np.flatnonzero(box)
-                inside = points_in_polygon(np.column_stack((px[idx], py[idx])),
-                                           zone.polygon, me.radius)
-                keep[idx[inside]] = False
-        ok.ravel()[candidates[~keep]] = False
-        if not keep.any():
-            return None
-        narrow = self.tmap.width[y0:y1, x0:x1] < 2 * me.radius + self.config.gap_m / 2
-        cost = np.where(ok, dist + np.where(narrow, self.config.narrow_penalty_m, 0.0), np.inf)
-        k = int(np.argmin(cost))
-        gy, gx = divmod(k, x1 - x0)
-        return grid.cell_to_world(gx + x0, gy + y0)
 
 
 def refuge_handler(agent: TrafficAgent, intents: Callable[[], Mapping[str, Intent]]
@@ -762,8 +548,3 @@ def _sample(path: FloatArray, step: float) -> tuple[FloatArray, FloatArray]:
     x = np.interp(s, cum, path[:, 0])
     y = np.interp(s, cum, path[:, 1])
     return np.column_stack((x, y)), s
-
-
-def _following(da: FloatArray, db: FloatArray) -> bool:
-    """Two AGVs going the same way (one behind the other) are no conflict."""
-    return float(da @ db) > 0.7
