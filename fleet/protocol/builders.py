@@ -21,7 +21,6 @@ AGV stands to the pickup station (``pick``) and on to the drop-off station (``dr
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 from typing import Any
@@ -54,6 +53,9 @@ from fleet.protocol.vda5050 import (
     Visualization,
 )
 
+# headings on the wire: [-Pi, Pi], the range VDA 5050 allows (§6.7)
+from planner.angles import wrap_angle_closed as wrap_angle
+
 __all__ = [
     "SAFE",
     "Waypoint",
@@ -75,17 +77,6 @@ __all__ = [
 
 SAFE = SafetyState(e_stop=EStop.NONE, field_violation=False)
 """No e-stop, no protective-field violation."""
-
-
-def wrap_angle(theta: float) -> float:
-    """``theta`` (rad) wrapped into [-Pi, Pi], the range VDA 5050 allows (§6.7).
-
-    Not :func:`planner.angles.wrap_angle` (the planner's [-Pi, Pi)): the remainder is
-    exact, so an angle in range comes back as it is (Pi included) and one out of range
-    (a site's 3.1416) as ``theta - 2 Pi k`` to the bit."""
-    wrapped = math.remainder(theta, math.tau)
-    # remainder can give exactly +Pi or -Pi; both are in range
-    return max(-math.pi, min(math.pi, wrapped))
 
 
 def agv_position(
