@@ -20,7 +20,7 @@ Example: ``site = load_site("printing-factory"); site.station("P1-feed").pose``.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from enum import StrEnum
 from functools import cached_property
@@ -46,6 +46,7 @@ from fleet.energy import EnergyModel
 from fleet.errors import FleetError
 from fleet.kinds import JobKind, StationKind
 from planner.grid import GridMap
+from planner.validation import error_reason
 
 __all__ = [
     "AgvConfig",
@@ -559,7 +560,7 @@ def site_from_data(data: Any, *, base_dir: str | Path = ".", source: str = "<sit
         # the members of a union fail at one path: one line, the alternatives joined
         merged: dict[str, list[str]] = {}
         for e in exc.errors():
-            merged.setdefault(_loc_path(e["loc"], data), []).append(_message(e))
+            merged.setdefault(_loc_path(e["loc"], data), []).append(error_reason(e))
         raise SiteError(source, [(path, "; or ".join(msgs))
                                  for path, msgs in merged.items()]) from None
     grid = _load_grid(spec.map, Path(base_dir), source)
@@ -588,16 +589,6 @@ def _loc_path(loc: tuple[int | str, ...], data: Any) -> str:
             out += f".{part}" if out else part
             node = node.get(part) if isinstance(node, dict) else None
     return out
-
-
-def _message(err: Mapping[str, Any]) -> str:
-    msg = str(err["msg"])
-    msg = msg.removeprefix("Value error, ")
-    if err.get("type") not in {"missing", "extra_forbidden"} and "input" in err:
-        given = err["input"]
-        if not isinstance(given, dict | list) or len(repr(given)) < 60:
-            msg += f" (got {given!r})"
-    return msg
 
 
 def _load_grid(spec: MapSpec, base_dir: Path, source: str) -> GridMap:

@@ -53,6 +53,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from planner.errors import MapFormatError
 from planner.grid import FREE, OCCUPIED, UNKNOWN, GridMap
+from planner.validation import one_line
 
 __all__ = [
     "grid_from_ascii",
@@ -245,13 +246,10 @@ class _YamlDoc:
         try:
             return model.model_validate(self.data)
         except ValidationError as exc:
-            err = exc.errors()[0]
-            loc = err["loc"]
+            loc = exc.errors()[0]["loc"]
             key = str(loc[0]) if loc else ""
             item = loc[1] if len(loc) > 1 and isinstance(loc[1], int) else None
-            where = ".".join(str(part) for part in loc)
-            msg = err["msg"].removeprefix("Value error, ")
-            raise MapFormatError(self.path, f"{where}: {msg}" if where else msg,
+            raise MapFormatError(self.path, one_line(exc, whole=""),
                                  line=self.line_of(key, item)) from None
 
 

@@ -51,6 +51,7 @@ from pydantic.alias_generators import to_camel
 from pydantic_core import PydanticCustomError
 
 from fleet.protocol.errors import KeyExprError, ProtocolError
+from planner.validation import error_path, error_reason
 
 __all__ = [
     "ID_CHARACTERS",
@@ -317,44 +318,25 @@ class ApiModel(_Codec):
 
 # -- error text -----------------------------------------------------------------------------
 
-_SHOW_INPUT = ("_type", "enum", "greater_than", "less_than", "literal_error", "finite_number")
-
 
 def describe_validation_error(exc: ValidationError) -> list[tuple[str, str]]:
     """Each problem of a pydantic ValidationError as ``(wire path, reason)``, for humans."""
     problems: list[tuple[str, str]] = []
     for err in exc.errors(include_url=False):
-        path = _path(err["loc"])
+        path = error_path(err["loc"])
         kind = err["type"]
-        message = str(err["msg"])
         if kind == "json_invalid":
-            detail = err.get("ctx", {}).get("error", message)
+            detail = err.get("ctx", {}).get("error", err["msg"])
             problems.append(("", f"payload is not valid JSON: {detail}"))
             continue
         if kind == "missing":
-            message = "required field is missing"
+            reason = "required field is missing"
         elif kind == "extra_forbidden":
-            message = "unknown field"
-        elif kind == "model_type" and not path:
-            message = "payload must be a JSON object"
-        elif kind == "value_error":
-            message = message.removeprefix("Value error, ")
-        if any(part in kind for part in _SHOW_INPUT) and "input" in err:
-            message += f" (got {_short(err['input'])})"
-        problems.append((path, message))
-    return problems
-
-
-def _path(loc: tuple[int | str, ...]) -> str:
-    text = ""
-    for part in loc:
-        if isinstance(part, int):
-            text += f"[{part}]"
+            reason = "unknown field"
         else:
-            text += f".{part}" if text else str(part)
-    return text
-
-
-def _short(value: object, limit: int = 40) -> str:
-    text = repr(value)
-    return text if len(text) <= limit else text[: limit - 3] + "..."
+            if kind == "model_type" and not path:
+                err = err.copy()
+                err["msg"] = "payload must be a JSON object"
+            reason = error_reason(err)
+        problems.append((path, reason))
+    return problems

@@ -34,6 +34,7 @@ from fleet.transport.errors import (
     NoReplyError,
     RemoteError,
 )
+from planner.validation import one_line
 
 __all__ = [
     "MAX_PAYLOAD_BYTES",
@@ -71,14 +72,6 @@ def encode(model: pydantic.BaseModel) -> bytes:
     return model.model_dump_json(by_alias=True, exclude_none=True).encode()
 
 
-def _summary(exc: pydantic.ValidationError) -> str:
-    errors = exc.errors(include_url=False)
-    first = errors[0]
-    where = ".".join(str(part) for part in first["loc"]) or "(message)"
-    more = f" (and {len(errors) - 1} more)" if len(errors) > 1 else ""
-    return f"{where}: {first['msg']}{more}"
-
-
 def decode(payload: bytes, model: type[M], *, max_bytes: int = MAX_PAYLOAD_BYTES) -> M:
     """Validate ``payload`` as JSON of ``model``; :class:`BadPayloadError` says what is wrong."""
     if len(payload) > max_bytes:
@@ -86,7 +79,7 @@ def decode(payload: bytes, model: type[M], *, max_bytes: int = MAX_PAYLOAD_BYTES
     try:
         return model.model_validate_json(payload)
     except pydantic.ValidationError as exc:
-        raise BadPayloadError(f"not a valid {model.__name__}: {_summary(exc)}") from exc
+        raise BadPayloadError(f"not a valid {model.__name__}: {one_line(exc)}") from exc
 
 
 def publish_json(
