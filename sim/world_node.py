@@ -59,8 +59,6 @@ from fleet.protocol import (
     jobs_submit_key,
 )
 from fleet.protocol.jobs_api import JobStatus
-from fleet.runtime.api import query_api, serve_api
-from fleet.runtime.inbox import subscribe_wire
 from fleet.runtime.simwire import (
     DispatcherReport,
     DispatcherReportRequest,
@@ -80,7 +78,15 @@ from fleet.runtime.simwire import (
 )
 from fleet.runtime.tokens import TokenTracker
 from fleet.site import Site
-from fleet.transport import BadRequestError, QueryError, WaitTimeoutError, wait_for_queryable
+from fleet.transport import (
+    BadRequestError,
+    QueryError,
+    WaitTimeoutError,
+    query_json,
+    serve_bytes,
+    subscribe_json,
+    wait_for_queryable,
+)
 from sim.kpi import Kpis
 from sim.lockstep import FleetLedger, RunLabels, release_spec, traffic_extra
 from sim.production import JobRelease
@@ -193,9 +199,9 @@ class WorldNode:
         site = self.site.name
         with contextlib.ExitStack() as stack:
             enter = stack.enter_context
-            enter(subscribe_wire(self.session, command_pattern(site), SimCommand,
+            enter(subscribe_json(self.session, command_pattern(site), SimCommand,
                                  self._on_command, name=self.name))
-            enter(serve_api(self.session, clock_key(site), self._clock_query, name=self.name))
+            enter(serve_bytes(self.session, clock_key(site), self._clock_query, name=self.name))
             self._agents = enter(TokenTracker(self.session,
                                               agv_topic_pattern(Subtopic.CONNECTION)))
             self._dispatchers = enter(TokenTracker(
@@ -367,8 +373,8 @@ class WorldNode:
             release = self._pending[0]
             spec = JobSubmit.model_validate(release_spec(release).model_dump())
             try:
-                reply = query_api(self.session, key, JobSubmitReply, payload=spec.to_json(),
-                                  timeout_s=_QUERY_S)
+                reply = query_json(self.session, key, JobSubmitReply, request=spec.to_json(),
+                                   timeout_s=_QUERY_S, service="the dispatcher")
             except QueryError as exc:
                 log.warning("%s: job %s not submitted yet: %s", self.name, release.client_id,
                             exc)
@@ -454,9 +460,9 @@ class WorldNode:
         key = report_key(self.site.name)
         for _ in range(10_000):  # bounded: 200 jobs a page
             try:
-                page = query_api(self.session, key, DispatcherReport,
-                                 payload=DispatcherReportRequest(offset=offset).to_json(),
-                                 timeout_s=_QUERY_S)
+                page = query_json(self.session, key, DispatcherReport,
+                                  request=DispatcherReportRequest(offset=offset).to_json(),
+                                  timeout_s=_QUERY_S, service="the dispatcher")
             except QueryError as exc:
                 log.warning("%s: no report from the dispatcher: %s; its figures are missing",
                             self.name, exc)

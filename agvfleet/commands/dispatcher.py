@@ -23,12 +23,11 @@ from agvfleet.cli import UserError
 from fleet.dispatch.assignment import Policy
 from fleet.dispatch.store import JobStore
 from fleet.protocol.wire import site_timestamp
-from fleet.runtime.api import query_api
 from fleet.runtime.clock import SiteClock
 from fleet.runtime.process import node_session, stop_on_signals
 from fleet.runtime.simwire import SimClock, clock_key
 from fleet.site import load_site
-from fleet.transport import DEFAULT_ENDPOINT, QueryError, configure_process_logging
+from fleet.transport import DEFAULT_ENDPOINT, QueryError, configure_process_logging, query_json
 
 __all__ = ["add_connection_arguments", "register", "run", "site_argument"]
 
@@ -101,8 +100,8 @@ def run(args: argparse.Namespace) -> int:
         if args.clock == "sim":
             # A world already running (a restart): start at its time, not at 0.
             try:
-                now = query_api(session, clock_key(site.name), SimClock,
-                                timeout_s=_CLOCK_QUERY_S)
+                now = query_json(session, clock_key(site.name), SimClock,
+                                 timeout_s=_CLOCK_QUERY_S, service="the world")
             except QueryError:
                 log.info("no world answers yet: the site clock starts at 0 s")
             else:

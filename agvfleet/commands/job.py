@@ -36,9 +36,8 @@ from fleet.protocol import (
     jobs_list_key,
     jobs_submit_key,
 )
-from fleet.runtime.api import query_api
 from fleet.runtime.process import node_session
-from fleet.transport import QueryError
+from fleet.transport import QueryError, query_json
 
 __all__ = ["register", "run"]
 
@@ -136,7 +135,8 @@ def run(args: argparse.Namespace) -> int:
     with node_session(connect=args.connect, config_file=args.config, name="job",
                       allow_remote=args.allow_remote) as session:
         try:
-            reply = query_api(session, selector, model, payload=payload, timeout_s=_TIMEOUT_S)
+            reply = query_json(session, selector, model, request=payload, timeout_s=_TIMEOUT_S,
+                               service="the dispatcher")
         except QueryError as exc:
             raise UserError(str(exc)) from None
     if args.json:

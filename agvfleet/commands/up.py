@@ -32,12 +32,11 @@ from agvfleet.commands.dispatcher import site_argument
 from agvfleet.launch import Launched, Launcher, LaunchError, free_endpoint
 from fleet.dispatch.assignment import Policy
 from fleet.protocol import JobStatus, Subtopic, agv_topic_pattern, jobs_status_pattern
-from fleet.runtime.inbox import subscribe_wire
 from fleet.runtime.process import node_session, stop_on_signals
 from fleet.runtime.simwire import SimClock, clock_key
 from fleet.runtime.tokens import TokenTracker
 from fleet.site import load_site
-from fleet.transport import check_endpoints
+from fleet.transport import check_endpoints, subscribe_json
 
 __all__ = ["register", "run"]
 
@@ -193,8 +192,8 @@ def _watch(site: str, endpoint: str, launcher: Launcher, world: Launched, agents
     process that dies meanwhile stops the run."""
     summary = _Summary()
     with node_session(connect=[endpoint], config_file=None, name="up") as session, \
-            subscribe_wire(session, clock_key(site), SimClock, summary.on_clock, name="up"), \
-            subscribe_wire(session, jobs_status_pattern(site), JobStatus, summary.on_job,
+            subscribe_json(session, clock_key(site), SimClock, summary.on_clock, name="up"), \
+            subscribe_json(session, jobs_status_pattern(site), JobStatus, summary.on_job,
                            name="up"), \
             TokenTracker(session, agv_topic_pattern(Subtopic.CONNECTION)) as tokens:
         next_line = time.monotonic() + _SUMMARY_S

@@ -39,6 +39,7 @@ from fleet.transport.errors import (
 )
 from fleet.transport.jsonio import (
     MAX_PAYLOAD_BYTES,
+    BytesHandler,
     DeliveryStats,
     ErrorReply,
     JsonQueryable,
@@ -47,6 +48,7 @@ from fleet.transport.jsonio import (
     encode,
     publish_json,
     query_json,
+    serve_bytes,
     serve_json,
     subscribe_json,
 )
@@ -75,6 +77,7 @@ __all__ = [
     "BadPayloadError",
     "BadReplyError",
     "BadRequestError",
+    "BytesHandler",
     "ConnectError",
     "Credentials",
     "DeliveryStats",
@@ -110,6 +113,7 @@ __all__ = [
     "publish_json",
     "query_json",
     "run_router",
+    "serve_bytes",
     "serve_json",
     "site_access_control",
     "subscribe_json",

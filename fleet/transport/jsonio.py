@@ -3,6 +3,7 @@
     publish_json(session, "uagv/v2/acme/agv-001/state", state)
     sub = subscribe_json(session, "uagv/v2/*/*/state", State, on_state, name="dispatcher")
     serve_json(session, "fleet/plant/jobs/submit", SubmitJob, submit, name="dispatcher")
+    serve_bytes(session, "fleet/plant/jobs/*", handle, name="dispatcher")
     reply = query_json(session, "fleet/plant/jobs/submit", JobAccepted, request=job)
 
 What crosses a process boundary is never trusted: a payload that is oversized, not UTF-8, not
@@ -38,6 +39,7 @@ from planner.validation import one_line
 
 __all__ = [
     "MAX_PAYLOAD_BYTES",
+    "BytesHandler",
     "DeliveryStats",
     "ErrorReply",
     "JsonQueryable",
@@ -46,6 +48,7 @@ __all__ = [
     "encode",
     "publish_json",
     "query_json",
+    "serve_bytes",
     "serve_json",
     "subscribe_json",
 ]
@@ -73,9 +76,20 @@ def encode(model: pydantic.BaseModel) -> bytes:
 
 
 def decode(payload: bytes, model: type[M], *, max_bytes: int = MAX_PAYLOAD_BYTES) -> M:
-    """Validate ``payload`` as JSON of ``model``; :class:`BadPayloadError` says what is wrong."""
+    """Validate ``payload`` as JSON of ``model``; :class:`BadPayloadError` says what is wrong.
+
+    A model with a ``from_json`` class method of its own (the protocol's messages, which
+    validate strictly by their wire names) is parsed with it, and the ``ValueError`` it raises
+    gives the reason word for word.
+    """
     if len(payload) > max_bytes:
         raise BadPayloadError(f"payload of {len(payload)} bytes exceeds {max_bytes} bytes")
+    from_json: Callable[[bytes], M] | None = getattr(model, "from_json", None)
+    if from_json is not None:
+        try:
+            return from_json(payload)
+        except ValueError as exc:
+            raise BadPayloadError(str(exc)) from exc
     try:
         return model.model_validate_json(payload)
     except pydantic.ValidationError as exc:
@@ -163,10 +177,12 @@ class JsonSubscriber(_JsonEntity, Generic[M]):
         *,
         name: str,
         max_bytes: int = MAX_PAYLOAD_BYTES,
+        on_bad: Callable[[str, BadPayloadError], None] | None = None,
     ) -> None:
         super().__init__(key_expr, name, max_bytes)
         self._model = model
         self._callback = callback
+        self._on_bad = on_bad
         self._entity = session.declare_subscriber(key_expr, self._on_sample)
 
     def _on_sample(self, sample: zenoh.Sample) -> None:
@@ -177,8 +193,13 @@ class JsonSubscriber(_JsonEntity, Generic[M]):
         try:
             message = decode(sample.payload.to_bytes(), self._model, max_bytes=self._max_bytes)
         except BadPayloadError as exc:
-            log.warning("%s: dropped a message on %s: %s", self._name, key, str(exc))
+            log.warning("%s: dropped a message on %s: %s", self._name, key, str(exc)[:300])
             self._count("dropped")
+            if self._on_bad is not None:
+                try:
+                    self._on_bad(key, exc)
+                except Exception:
+                    log.exception("%s: the bad-payload handler of %s failed", self._name, key)
             return
         self._count("received")
         try:
@@ -196,33 +217,40 @@ def subscribe_json(
     *,
     name: str,
     max_bytes: int = MAX_PAYLOAD_BYTES,
+    on_bad: Callable[[str, BadPayloadError], None] | None = None,
 ) -> JsonSubscriber[M]:
     """Subscribe to ``key_expr``; ``callback(key, message)`` gets each valid message.
 
-    ``name`` (the node's name) starts every log line about this subscriber.
+    ``name`` (the node's name) starts every log line about this subscriber;
+    ``on_bad(key, error)`` hears of each payload dropped.
     """
-    return JsonSubscriber(session, key_expr, model, callback, name=name, max_bytes=max_bytes)
+    return JsonSubscriber(session, key_expr, model, callback, name=name, max_bytes=max_bytes,
+                          on_bad=on_bad)
 
 
 # A queryable handler: (concrete key of the query, request or None, selector parameters).
 Handler = Callable[[str, M | None, Mapping[str, str]], pydantic.BaseModel]
 
+BytesHandler = Callable[[str, bytes, Mapping[str, str]], bytes]
+"""(concrete key, payload bytes (b"" when none), selector parameters) -> reply bytes."""
 
-class JsonQueryable(_JsonEntity, Generic[M]):
-    """A queryable that validates requests and answers with JSON replies or error replies."""
+
+class JsonQueryable(_JsonEntity):
+    """A queryable that hands its handler each request (validated by :func:`serve_json`, raw
+    by :func:`serve_bytes`) and answers with the handler's JSON reply or an error reply."""
 
     def __init__(
         self,
         session: zenoh.Session,
         key_expr: str,
-        request_model: type[M] | None,
-        handler: Handler[M],
+        read: Callable[[zenoh.ZBytes | None], Any],
+        handler: Callable[[str, Any, Mapping[str, str]], pydantic.BaseModel | bytes],
         *,
         name: str,
         max_bytes: int = MAX_PAYLOAD_BYTES,
     ) -> None:
         super().__init__(key_expr, name, max_bytes)
-        self._model = request_model
+        self._read = read
         self._handler = handler
         self._entity = session.declare_queryable(key_expr, self._on_query)
 
@@ -246,19 +274,15 @@ class JsonQueryable(_JsonEntity, Generic[M]):
 
     def _answer(self, query: zenoh.Query) -> None:
         key = str(query.key_expr)
-        request: M | None = None
         try:
-            if self._model is not None:
-                if query.payload is None or not len(query.payload):
-                    raise BadPayloadError(f"the query carries no {self._model.__name__} payload")
-                request = decode(query.payload.to_bytes(), self._model, max_bytes=self._max_bytes)
+            request = self._read(query.payload)
             # Parameters iterates as (key, value) pairs; its stub types __iter__ as a list.
             parameters: dict[str, str] = dict(cast(Any, query.parameters))
         except BadPayloadError as exc:
             reason = str(exc)  # a string: a log record must not keep the query alive
             log.warning("%s: refused a query on %s: %s", self._name, key, reason)
-            # counted before the reply goes out: a querier that reads the stats on its
-            # reply sees the count (it read 0 failures once, before this thread counted)
+            # counted before the reply goes out, so that a querier reading the stats once it
+            # has its reply sees this query counted
             self._count("dropped")
             self._reply_error(query, reason)
             return
@@ -270,13 +294,16 @@ class JsonQueryable(_JsonEntity, Generic[M]):
             log.info("%s: refused a query on %s: %s", self._name, key, reason)
             self._reply_error(query, reason)
             return
-        except Exception:
+        except Exception as exc:
             log.exception("%s: the handler of %s failed", self._name, key)
             self._count("failed")
-            self._reply_error(query, f"internal error in {self._name}; see its log")
+            self._reply_error(
+                query, f"internal error in {self._name}: {type(exc).__name__}; see its log"
+            )
             return
         try:
-            query.reply(self._reply_key(query), encode(answer), encoding=JSON)
+            body = answer if isinstance(answer, bytes) else encode(answer)
+            query.reply(self._reply_key(query), body, encoding=JSON)
         except zenoh.ZError as exc:
             log.warning("%s: could not reply on %s: %s", self._name, key, exc)
 
@@ -289,14 +316,35 @@ def serve_json(
     *,
     name: str,
     max_bytes: int = MAX_PAYLOAD_BYTES,
-) -> JsonQueryable[M]:
+) -> JsonQueryable:
     """Answer queries on ``key_expr`` with ``handler(key, request, parameters)``.
 
     ``request_model`` None: queries carry no payload (``request`` is None). A bad payload is
     answered with an :class:`ErrorReply`; so is a :class:`BadRequestError` from the handler,
     with its message; any other exception is logged and answered "internal error".
     """
-    return JsonQueryable(session, key_expr, request_model, handler, name=name, max_bytes=max_bytes)
+
+    def read(payload: zenoh.ZBytes | None) -> M | None:
+        if request_model is None:
+            return None
+        if payload is None or not len(payload):
+            raise BadPayloadError(f"the query carries no {request_model.__name__} payload")
+        return decode(payload.to_bytes(), request_model, max_bytes=max_bytes)
+
+    return JsonQueryable(session, key_expr, read, handler, name=name, max_bytes=max_bytes)
+
+
+def serve_bytes(
+    session: zenoh.Session, key_expr: str, handler: BytesHandler, *, name: str
+) -> JsonQueryable:
+    """Answer queries on ``key_expr`` with the JSON bytes ``handler(key, payload, parameters)``
+    returns, for a handler that parses the payload itself (the job API's, which answers a bad
+    request inside its own reply model). Errors are answered as by :func:`serve_json`."""
+
+    def read(payload: zenoh.ZBytes | None) -> bytes:
+        return b"" if payload is None else payload.to_bytes()
+
+    return JsonQueryable(session, key_expr, read, handler, name=name)
 
 
 def query_json(
@@ -304,20 +352,24 @@ def query_json(
     selector: str,
     reply_model: type[R],
     *,
-    request: pydantic.BaseModel | None = None,
+    request: pydantic.BaseModel | bytes | None = None,
     timeout_s: float = 2.0,
     max_bytes: int = MAX_PAYLOAD_BYTES,
+    service: str = "the service",
 ) -> R:
     """Query ``selector`` and return the first reply, validated as ``reply_model``.
 
-    Raises :class:`RemoteError` for an error reply (its message is the server's),
+    ``request``: a model (sent as :func:`encode` gives it) or JSON bytes. Raises
+    :class:`RemoteError` for an error reply (its message is the server's),
     :class:`BadReplyError` for a reply that is not a valid model, and :class:`NoReplyError`
-    when nobody answers within ``timeout_s`` (no queryable, or access control dropped it).
+    when nobody answers within ``timeout_s`` (no queryable, or access control dropped it);
+    ``service`` names the answering node in that error's hint.
     """
     if request is None:
         replies = session.get(selector, timeout=timeout_s)
     else:
-        replies = session.get(selector, payload=encode(request), encoding=JSON, timeout=timeout_s)
+        body = request if isinstance(request, bytes) else encode(request)
+        replies = session.get(selector, payload=body, encoding=JSON, timeout=timeout_s)
     for reply in replies:
         if reply.ok is not None:
             try:
@@ -333,6 +385,6 @@ def query_json(
             message = text.decode("utf-8", "replace")  # a zenoh error or another server's
         raise RemoteError(selector, message)
     raise NoReplyError(
-        f"no reply to {selector} within {timeout_s:g} s: is the service running, "
+        f"no reply to {selector} within {timeout_s:g} s: is {service} running, "
         "and is this user allowed to query it?"
     )

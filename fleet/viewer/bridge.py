@@ -57,8 +57,6 @@ from fleet.protocol import (
 )
 from fleet.protocol.errors import KeyExprError
 from fleet.protocol.vda5050 import Connection, State, Visualization
-from fleet.runtime.api import query_api
-from fleet.runtime.inbox import subscribe_wire
 from fleet.runtime.simwire import (
     AgentPath,
     SimClock,
@@ -73,7 +71,7 @@ from fleet.runtime.tokens import TokenTracker
 from fleet.site import Site
 from fleet.telemetry.frames import SiteView, TelemetryFrame
 from fleet.telemetry.site_view import site_view_of
-from fleet.transport import QueryError, RemoteError, undeclare
+from fleet.transport import QueryError, RemoteError, query_json, subscribe_json, undeclare
 from fleet.viewer.errors import TelemetryError
 from fleet.viewer.live import FleetPicture
 
@@ -202,22 +200,22 @@ class FleetBridge:
         man = self.config.manufacturer
         name = "viewer"
         picture = self.picture
-        enter(subscribe_wire(session, agv_topic_pattern(Subtopic.STATE, man), State,
+        enter(subscribe_json(session, agv_topic_pattern(Subtopic.STATE, man), State,
                              lambda k, m: self._by_serial(k, picture.on_state, m), name=name))
-        enter(subscribe_wire(session, agv_topic_pattern(Subtopic.VISUALIZATION, man),
+        enter(subscribe_json(session, agv_topic_pattern(Subtopic.VISUALIZATION, man),
                              Visualization,
                              lambda k, m: self._by_serial(k, picture.on_visualization, m),
                              name=name))
-        enter(subscribe_wire(session, agv_topic_pattern(Subtopic.CONNECTION, man), Connection,
+        enter(subscribe_json(session, agv_topic_pattern(Subtopic.CONNECTION, man), Connection,
                              lambda k, m: self._by_serial(k, picture.on_connection, m),
                              name=name))
-        enter(subscribe_wire(session, agent_path_pattern(site), AgentPath,
+        enter(subscribe_json(session, agent_path_pattern(site), AgentPath,
                              lambda k, m: picture.on_path(m), name=name))
-        enter(subscribe_wire(session, jobs_status_pattern(site), JobStatus,
+        enter(subscribe_json(session, jobs_status_pattern(site), JobStatus,
                              lambda k, m: picture.on_job(m), name=name))
-        enter(subscribe_wire(session, world_key(site), SimWorld,
+        enter(subscribe_json(session, world_key(site), SimWorld,
                              lambda k, m: picture.on_world(m), name=name))
-        enter(subscribe_wire(session, clock_key(site), SimClock, self._on_clock, name=name))
+        enter(subscribe_json(session, clock_key(site), SimClock, self._on_clock, name=name))
         kpis = session.declare_subscriber(kpis_key(site), self._on_kpis)
         stack.callback(undeclare, kpis)
         enter(TokenTracker(session, agv_topic_pattern(Subtopic.CONNECTION, man),
@@ -248,8 +246,9 @@ class FleetBridge:
         """The jobs already open, from the dispatcher's job list (if one answers)."""
         request = JobList(limit=MAX_LIST_LIMIT)
         try:
-            reply = query_api(self.session, jobs_list_key(self.site.name), JobListReply,
-                              payload=request.to_json(), timeout_s=_LIST_S)
+            reply = query_json(self.session, jobs_list_key(self.site.name), JobListReply,
+                               request=request.to_json(), timeout_s=_LIST_S,
+                               service="the dispatcher")
         except QueryError as exc:
             log.info("viewer: no job list (%s); jobs show as they change", exc)
             return
@@ -273,7 +272,8 @@ class FleetBridge:
             if self._heard_clock.is_set() or self._sim_dispatcher.alive():
                 return True
             try:
-                query_api(self.session, clock_key(self.site.name), SimClock, timeout_s=0.5)
+                query_json(self.session, clock_key(self.site.name), SimClock, timeout_s=0.5,
+                           service="the world")
                 return True
             except RemoteError:
                 return True          # a world that has not started yet
