@@ -19,6 +19,7 @@ import os
 from typing import Any
 
 from agvfleet.cli import UserError
+from agvfleet.commands import check_agvs
 from agvfleet.commands.dispatcher import add_connection_arguments
 from fleet.runtime.process import node_session, stop_on_signals
 from fleet.site import load_site
@@ -58,8 +59,7 @@ def run(args: argparse.Namespace) -> int:
     if not (math.isfinite(args.state_period) and args.state_period > 0):
         raise UserError(f"--state-period must be > 0 s, got {args.state_period}")
     site = load_site(args.site)
-    if args.agvs is not None and not 1 <= args.agvs <= len(site.agvs):
-        raise UserError(f"--agvs must be 1..{len(site.agvs)} for site {site.name!r}")
+    check_agvs(args.agvs, site)
     if args.serial not in {a.id for a in site.agvs}:
         raise UserError(f"site {site.name!r} has no AGV {args.serial!r}")
     took = warm_up(site, args.serial, fleet_size=args.agvs, traffic=not args.no_coordination)

@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from agvfleet.cli import UserError
+from agvfleet.commands import check_agvs
 from fleet.dispatch.assignment import Policy
 from fleet.dispatch.store import JobStore
 from fleet.protocol.wire import site_timestamp
@@ -85,9 +86,7 @@ def run(args: argparse.Namespace) -> int:
 
     configure_process_logging("dispatcher", args.log_level)
     site = load_site(args.site)
-    if args.agvs is not None and not 1 <= args.agvs <= len(site.agvs):
-        raise UserError(f"--agvs must be 1..{len(site.agvs)} for site {site.name!r}, "
-                        f"got {args.agvs}")
+    check_agvs(args.agvs, site)
     if args.round_period is not None and not (math.isfinite(args.round_period)
                                               and args.round_period >= 0):
         raise UserError(f"--round-period must be >= 0 s, got {args.round_period}")

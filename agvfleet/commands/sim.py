@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import TextIO
 
 from agvfleet.cli import UserError
+from agvfleet.commands import check_agvs
 from fleet.dispatch.assignment import Policy
 from fleet.site import load_site
 
@@ -55,8 +56,6 @@ def run(args: argparse.Namespace) -> int:
     """Run the simulation; exit status 0 when it ran (the KPIs say how well)."""
     from sim.runner import FleetRunner, RunConfig
 
-    if args.agvs < 1:
-        raise UserError(f"--agvs must be at least 1, got {args.agvs}")
     if not (math.isfinite(args.hours) and args.hours > 0):
         raise UserError(f"--hours must be a positive number, got {args.hours}")
     if args.record_every < 1:
@@ -64,9 +63,7 @@ def run(args: argparse.Namespace) -> int:
     site = load_site(args.site)
     if args.demand_scale is not None:
         site = site.with_demand_scale(args.demand_scale)
-    if args.agvs > len(site.agvs):
-        raise UserError(f"site {site.name!r} has {len(site.agvs)} AGVs; --agvs {args.agvs} "
-                        "is too many")
+    check_agvs(args.agvs, site)
     config = RunConfig(agvs=args.agvs, hours=args.hours, seed=args.seed,
                        policy=Policy(args.policy), store_path=args.store,
                        coordination=not args.no_coordination, frame_every=args.record_every)

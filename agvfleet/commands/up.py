@@ -28,6 +28,7 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from agvfleet.cli import UserError
+from agvfleet.commands import check_agvs
 from agvfleet.commands.dispatcher import site_argument
 from agvfleet.launch import Launched, Launcher, LaunchError, free_endpoint
 from fleet.dispatch.assignment import Policy
@@ -35,7 +36,7 @@ from fleet.protocol import JobStatus, Subtopic, agv_topic_pattern, jobs_status_p
 from fleet.runtime.process import node_session, stop_on_signals
 from fleet.runtime.simwire import SimClock, clock_key
 from fleet.runtime.tokens import TokenTracker
-from fleet.site import load_site
+from fleet.site import Site, load_site
 from fleet.transport import check_endpoints, subscribe_json
 
 __all__ = ["register", "run"]
@@ -100,9 +101,8 @@ class _Summary:
         return f"[up] t = {t:7.1f} s  agents {agents}/{total}  jobs: {jobs}"
 
 
-def _check(args: argparse.Namespace, agv_count: int) -> None:
-    if not 1 <= args.agvs <= agv_count:
-        raise UserError(f"--agvs must be 1..{agv_count}, got {args.agvs}")
+def _check(args: argparse.Namespace, site: Site) -> None:
+    check_agvs(args.agvs, site)
     for name in ("duration", "speedup"):
         value = getattr(args, name)
         if not (math.isfinite(value) and value > 0):
@@ -114,7 +114,7 @@ def _check(args: argparse.Namespace, agv_count: int) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run the fleet; exit status 0 when the world finished and every process stopped."""
     site = load_site(args.site)
-    _check(args, len(site.agvs))
+    _check(args, site)
     endpoint = args.endpoint or free_endpoint()
     scratch = Path(tempfile.mkdtemp(prefix="agvfleet-up-"))
     log_dir = args.log_dir or scratch / "logs"

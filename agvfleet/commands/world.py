@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from agvfleet.cli import UserError
+from agvfleet.commands import check_agvs
 from agvfleet.commands.dispatcher import add_connection_arguments, site_argument
 from fleet.dispatch.assignment import Policy
 from fleet.runtime.process import node_session, stop_on_signals
@@ -67,9 +68,7 @@ def run(args: argparse.Namespace) -> int:
 
     configure_process_logging("world", args.log_level)
     site = load_site(args.site)
-    if not 1 <= args.agvs <= len(site.agvs):
-        raise UserError(f"--agvs must be 1..{len(site.agvs)} for site {site.name!r}, "
-                        f"got {args.agvs}")
+    check_agvs(args.agvs, site)
     for name in ("speedup", "duration", "agent_wait", "start_timeout"):
         value = getattr(args, name)
         if not (math.isfinite(value) and value > 0):

@@ -57,8 +57,8 @@ def test_sim_command_prints_the_kpis_as_json() -> None:
 
 
 @pytest.mark.parametrize(("args", "message"), [
-    (["--agvs", "0"], "--agvs must be at least 1"),
-    (["--agvs", "99"], "too many"),
+    (["--agvs", "0"], "--agvs must be 1..50 for site 'printing-factory', got 0"),
+    (["--agvs", "99"], "--agvs must be 1..50"),
     (["--hours", "-1"], "--hours must be a positive number"),
     (["no-such-site"], "no-such-site"),
 ])
