@@ -18,10 +18,10 @@ Each row is one run; its figures are
 * how busy the fleet was: the share of AGV ticks that drove (|v| > 0.01 m/s)
   and the share that ran the DWA.
 
-The parts are timed by wrapping the methods for the run (as
-:mod:`agvfleet.devtools.step_timing` does); each wrapper adds well under a microsecond
-per call. The command line is an edge of the system: this module may import
-the simulator. Speed goals are printed, never asserted in tests.
+The parts are timed by wrapping the methods for the run
+(:mod:`agvfleet.devtools.timers`, as :mod:`agvfleet.devtools.step_timing` does). The command
+line is an edge of the system: this module may import the simulator. Speed goals are
+printed, never asserted in tests.
 """
 
 from __future__ import annotations
@@ -30,12 +30,14 @@ import argparse
 import contextlib
 import sys
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, TextIO
 
 import planner.dwa as dwa_module
 import planner.fusion as fusion_module
+from agents.controller import AgentController
+from agvfleet.devtools.timers import CallTimer, patched
 from fleet.site import Site, load_site
 from fleet.telemetry.frames import TelemetryFrame
 
@@ -92,40 +94,23 @@ class SimCase:
         return 1e6 * self.spent_s[part] / max(self.ticks * self.agvs, 1)
 
 
-class _Clock:
-    """Accumulates wall time per part while wrappers are installed."""
+class _Clock(CallTimer):
+    """Wall time per part while the wrappers are installed, and how many AGVs drive."""
 
     def __init__(self) -> None:
-        self.spent = dict.fromkeys(("world", "ctl_step", "fusion_step", "kernel", "traffic",
-                                    "state", "orders", "dispatcher", "telemetry"), 0.0)
-        self.calls = dict.fromkeys(self.spent, 0)
-
+        super().__init__(("world", "ctl_step", "fusion_step", "kernel", "traffic", "state",
+                          "orders", "dispatcher", "telemetry"))
         self.ticks = 0
         self.driving = 0
 
     def restart(self) -> None:
         """Forget what was measured so far (the warm-up)."""
-        for k in self.spent:
-            self.spent[k] = 0.0
-            self.calls[k] = 0
+        self.clear()
         self.ticks = self.driving = 0
-
-    def wrap(self, inner: Callable[..., Any], part: str) -> Callable[..., Any]:
-        spent, calls = self.spent, self.calls
-
-        def timed(*args: Any, **kwargs: Any) -> Any:
-            t0 = time.perf_counter()
-            try:
-                return inner(*args, **kwargs)
-            finally:
-                spent[part] += time.perf_counter() - t0
-                calls[part] += 1
-
-        return timed
 
     def wrap_world(self, inner: Callable[..., Any]) -> Callable[..., Any]:
         """The world's step, timed, counting the AGVs that drive after it."""
-        timed = self.wrap(inner, "world")
+        timed = self.timed(inner, "world")
 
         def counted(commands: Any) -> Any:
             result = timed(commands)
@@ -136,41 +121,23 @@ class _Clock:
         return counted
 
 
-@contextlib.contextmanager
-def _patched(clock: _Clock, runner: Any) -> Iterator[None]:
-    """Install the timing wrappers (classes and modules for the run, the runner's parts on
-    the instances) and take them off again."""
-    from agents.controller import AgentController  # an edge: it may import the agents
-
-    originals: list[tuple[Any, str, Any]] = []
-
-    def wrap(owner: Any, name: str, part: str) -> None:
-        inner = getattr(owner, name)
-        # None: an instance attribute that shadows the class's, deleted afterwards
-        originals.append((owner, name, vars(owner).get(name)))
-        setattr(owner, name, clock.wrap_world(inner) if part == "world"
-                else clock.wrap(inner, part))
-
-    wrap(AgentController, "step", "ctl_step")
-    wrap(AgentController, "state", "state")
-    wrap(AgentController, "on_order", "orders")
-    wrap(AgentController, "on_instant_actions", "orders")
-    wrap(fusion_module.FusionPlanner, "step", "fusion_step")
-    wrap(dwa_module, "dwa_kernel", "kernel")
-    wrap(runner.world, "step", "world")
-    for name in ("on_state", "tick", "submit"):
-        wrap(runner.dispatcher, name, "dispatcher")
-    wrap(runner, "_frame", "telemetry")
+def _patched(clock: _Clock, runner: Any) -> contextlib.AbstractContextManager[None]:
+    """The timing wrappers: classes and modules for the run, the runner's parts on the
+    instances."""
+    parts: list[tuple[Any, str, str]] = [
+        (AgentController, "step", "ctl_step"),
+        (AgentController, "state", "state"),
+        (AgentController, "on_order", "orders"),
+        (AgentController, "on_instant_actions", "orders"),
+        (fusion_module.FusionPlanner, "step", "fusion_step"),
+        (dwa_module, "dwa_kernel", "kernel"),
+        *((runner.dispatcher, name, "dispatcher") for name in ("on_state", "tick", "submit")),
+        (runner, "_frame", "telemetry"),
+    ]
     if hasattr(runner, "_coordinate"):
-        wrap(runner, "_coordinate", "traffic")
-    try:
-        yield
-    finally:
-        for owner, name, before in reversed(originals):
-            if before is None:
-                delattr(owner, name)
-            else:
-                setattr(owner, name, before)
+        parts.append((runner, "_coordinate", "traffic"))
+    return patched([(runner.world, "step", clock.wrap_world),
+                    *((owner, name, clock.wrapper(part)) for owner, name, part in parts)])
 
 
 def measure(site: Site, *, agvs: int, minutes: float, warmup_minutes: float = 2.0,

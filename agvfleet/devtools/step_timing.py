@@ -7,8 +7,8 @@ each with a transport job between stations drawn from a seeded generator, and
 times every :meth:`~agents.controller.AgentController.step` in four nested
 layers: the controller's own work, the fusion planner around the DWA, the DWA's
 Python wrapper, and the compiled DWA kernel. The nested layers are timed by
-wrapping them for the run (each wrapper adds well under a microsecond); nothing
-is timed in tests. Figures are per AGV per period, in microseconds; the fleet
+wrapping them for the run (:mod:`agvfleet.devtools.timers`); nothing is timed in
+tests. Figures are per AGV per period, in microseconds; the fleet
 simulator's budget at 20 AGVs and 60x real time is about 80 us for all of it.
 
 Example: ``python -m agvfleet.devtools.step_timing --agvs 20 --seconds 60``.
@@ -17,13 +17,11 @@ Example: ``python -m agvfleet.devtools.step_timing --agvs 20 --seconds 60``.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import statistics
 import sys
 import time
-from collections.abc import Callable, Iterator
 from dataclasses import dataclass
-from typing import Any, TextIO
+from typing import TextIO
 
 import numpy as np
 
@@ -32,6 +30,7 @@ import planner.fusion as fusion_module
 from agents.controller import AgentController
 from agents.known_map import KnownMap
 from agents.observation import Peers
+from agvfleet.devtools.timers import CallTimer, patched
 from fleet.protocol import HeaderCounter, Subtopic, Waypoint, site_timestamp, transport_order
 from fleet.site import load_site
 
@@ -48,34 +47,6 @@ class StepTiming:
     steps: int
     median_us: dict[str, float]
     mean_us: dict[str, float]
-
-
-@contextlib.contextmanager
-def _timed(spent: dict[str, float]) -> Iterator[None]:
-    """Wrap the fusion step, dwa_step and the kernel for the run, adding their times."""
-    originals: list[tuple[Any, str, Any]] = []
-
-    def wrap(owner: Any, name: str, layer: str) -> None:
-        inner: Callable[..., Any] = getattr(owner, name)
-        originals.append((owner, name, inner))
-
-        def timed(*args: Any, **kwargs: Any) -> Any:
-            t0 = time.perf_counter()
-            try:
-                return inner(*args, **kwargs)
-            finally:
-                spent[layer] += time.perf_counter() - t0
-
-        setattr(owner, name, timed)
-
-    wrap(fusion_module.FusionPlanner, "step", "fusion")
-    wrap(fusion_module, "dwa_step", "dwa_step")
-    wrap(dwa_module, "dwa_kernel", "kernel")
-    try:
-        yield
-    finally:
-        for owner, name, inner in reversed(originals):
-            setattr(owner, name, inner)
 
 
 def measure(*, agvs: int = 20, seconds: float = 60.0, seed: int = 1) -> StepTiming:
@@ -106,8 +77,11 @@ def measure(*, agvs: int = 20, seconds: float = 60.0, seed: int = 1) -> StepTimi
         ctl.on_order(order, 0.0)
         ctls[agv.id] = ctl
     per_layer: dict[str, list[float]] = {k: [] for k in _LAYERS}
-    spent = dict.fromkeys(_LAYERS, 0.0)
-    with _timed(spent):
+    timer = CallTimer(_LAYERS)
+    spent = timer.spent
+    with patched([(fusion_module.FusionPlanner, "step", timer.wrapper("fusion")),
+                  (fusion_module, "dwa_step", timer.wrapper("dwa_step")),
+                  (dwa_module, "dwa_kernel", timer.wrapper("kernel"))]):
         for _ in range(round(seconds / world.dt)):
             s = step.state
             peers = Peers.from_arrays(s.agv_ids, s.agv_pose, s.agv_vel, s.agv_radius)
