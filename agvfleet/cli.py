@@ -1,4 +1,9 @@
-"""The ``agvfleet`` command line: one sub-command per module in :mod:`agvfleet.commands`."""
+"""The ``agvfleet`` command line: one sub-command per module in :mod:`agvfleet.commands`.
+
+Only the chosen sub-command's module is imported (it may pull in the simulator, zenoh or
+Rerun); ``agvfleet --help`` lists every sub-command from :data:`COMMANDS` without importing
+any of them.
+"""
 
 from __future__ import annotations
 
@@ -6,48 +11,78 @@ import argparse
 import importlib
 import sys
 from collections.abc import Sequence
+from typing import Any
 
 from planner.errors import PlannerError
 
-__all__ = ["UserError", "main"]
+__all__ = ["COMMANDS", "UserError", "build_parser", "main"]
 
-# Each module registers one or more sub-commands; their order is the help's order.
-COMMAND_MODULES: tuple[str, ...] = (
-    "agvfleet.commands.sim",
-    "agvfleet.commands.campaign",
-    "agvfleet.commands.router",
-    "agvfleet.commands.viewer",
-    "agvfleet.commands.paper",
-    "agvfleet.commands.plan",
-    "agvfleet.commands.bench",
-    "agvfleet.commands.dispatcher",
-    "agvfleet.commands.agent",
-    "agvfleet.commands.world",
-    "agvfleet.commands.job",
-    "agvfleet.commands.up",
+# (name, module that registers it, one-line help), in the order of the help's listing. A
+# module may register several names.
+COMMANDS: tuple[tuple[str, str, str], ...] = (
+    ("sim", "agvfleet.commands.sim", "simulate a site's fleet in lockstep and print its KPIs"),
+    ("campaign", "agvfleet.commands.campaign",
+     "many seeded shifts per fleet size: does the site carry its production plan?"),
+    ("router", "agvfleet.commands.router",
+     "run the zenoh router every agvfleet process connects to"),
+    ("acl", "agvfleet.commands.router",
+     "print the zenoh access_control section for a site's router"),
+    ("viewer", "agvfleet.commands.viewer",
+     "show fleet telemetry in the Rerun viewer (live over zenoh, or a file)"),
+    ("paper", "agvfleet.commands.paper", "reproduce the paper's experiments and write a report"),
+    ("plan", "agvfleet.commands.plan", "plan a path on a map"),
+    ("scen", "agvfleet.commands.plan", "check the planner against a MovingAI .scen file"),
+    ("bench", "agvfleet.commands.bench", "run a benchmark against its peers"),
+    ("dispatcher", "agvfleet.commands.dispatcher",
+     "run the site's dispatcher as a zenoh service"),
+    ("agent", "agvfleet.commands.agent", "run one AGV's agent over zenoh"),
+    ("world", "agvfleet.commands.world", "serve a site's simulated vehicles over zenoh"),
+    ("job", "agvfleet.commands.job", "submit, follow, cancel and list jobs over zenoh"),
+    ("up", "agvfleet.commands.up", "run router, dispatcher, agents and world as processes"),
 )
+_HELP = {name: text for name, _, text in COMMANDS}
 
 
 class UserError(Exception):
     """Bad input from the user of the command line: printed as one line, exit status 1."""
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The full argument parser with every sub-command registered."""
+class _Commands(argparse._SubParsersAction):  # type: ignore[type-arg]
+    """The sub-command action whose parsers get their one-line help from :data:`COMMANDS`."""
+
+    def add_parser(self, name: str, **kwargs: Any) -> argparse.ArgumentParser:
+        kwargs.setdefault("help", _HELP.get(name))
+        parser: argparse.ArgumentParser = super().add_parser(name, **kwargs)
+        return parser
+
+
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The argument parser; the module of ``command`` (a name of :data:`COMMANDS`) registers
+    its full parser, every other sub-command is a name and its help only."""
     parser = argparse.ArgumentParser(
         prog="agvfleet",
         description="Fleet scheduler and simulator for the AGVs of printing factories.",
     )
+    parser.register("action", "parsers", _Commands)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    for name in COMMAND_MODULES:
-        importlib.import_module(name).register(sub)
+    chosen = next((module for name, module, _ in COMMANDS if name == command), None)
+    registered = False
+    for name, module, _ in COMMANDS:
+        if module != chosen:
+            sub.add_parser(name, add_help=False)
+        elif not registered:  # the module adds all its names, at its first one's place
+            importlib.import_module(module).register(sub)
+            registered = True
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit status (0 ok, 1 bad input or no result)."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    args_list = list(sys.argv[1:] if argv is None else argv)
+    # the top-level parser has no option that takes a value: the first word is the command
+    command = next((word for word in args_list if not word.startswith("-")), None)
+    parser = build_parser(command)
+    args = parser.parse_args(args_list)
     try:
         status: int = args.func(args)
     except (UserError, PlannerError, OSError, ValueError) as exc:

@@ -18,9 +18,10 @@ import math
 import os
 from typing import Any
 
+from agents.node import AgentNode, NodeConfig, site_controller, site_traffic, warm_up
+from agents.sim_vehicle import SimVehicle
 from agvfleet.cli import UserError
-from agvfleet.commands import check_agvs
-from agvfleet.commands.dispatcher import add_connection_arguments
+from agvfleet.commands.options import add_connection_arguments, check_agvs
 from fleet.runtime.process import node_session, stop_on_signals
 from fleet.site import load_site
 from fleet.transport import configure_process_logging
@@ -32,7 +33,7 @@ log = logging.getLogger("agvfleet.commands.agent")
 
 def register(sub: Any) -> None:
     """Add the ``agent`` sub-command."""
-    p = sub.add_parser("agent", help="run one AGV's agent over zenoh",
+    p = sub.add_parser("agent",
                        description="Run an AgentController for one AGV: VDA 5050 orders in, "
                                    "states out, driving the simulated vehicle of the world "
                                    "node.")
@@ -52,9 +53,6 @@ def register(sub: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Serve until SIGINT or SIGTERM."""
-    from agents.node import AgentNode, NodeConfig, site_controller, site_traffic, warm_up
-    from agents.sim_vehicle import SimVehicle
-
     configure_process_logging(f"agent-{args.serial}", args.log_level)
     if not (math.isfinite(args.state_period) and args.state_period > 0):
         raise UserError(f"--state-period must be > 0 s, got {args.state_period}")

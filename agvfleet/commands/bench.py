@@ -19,7 +19,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add the ``bench`` sub-command (benchmark modules load only when one runs)."""
     listing = "\n".join(f"  {b.name:<10} {b.description}" for b in BENCHMARKS)
     p = sub.add_parser(
-        "bench", help="run a benchmark against its peers",
+        "bench",
         description="Run a benchmark; it prints its figures side by side with named peers, "
                     "from one run, and says whether its goals are met.",
         epilog=f"benchmarks:\n{listing}\n\n'agvfleet bench NAME --help' lists NAME's options.",

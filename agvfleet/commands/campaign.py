@@ -21,17 +21,22 @@ import math
 import os
 import sys
 import tempfile
+from collections.abc import Mapping
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from pathlib import Path
-from typing import TYPE_CHECKING, TextIO
+from typing import TextIO
 
 from agvfleet.cli import UserError
 from fleet.site import load_site
-
-if TYPE_CHECKING:
-    from collections.abc import Mapping
-
-    from sim.campaign import ShiftRecord, SizeSummary
+from sim.campaign import (
+    ShiftRecord,
+    ShiftSpec,
+    SizeSummary,
+    load_shift,
+    run_shift,
+    shift_path,
+    summarise,
+)
 
 __all__ = ["parse_seeds", "register", "run"]
 
@@ -41,8 +46,7 @@ BAR_MISSED = 3
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add the ``campaign`` sub-command."""
-    p = sub.add_parser("campaign", help="many seeded shifts per fleet size: does the site "
-                                        "carry its production plan?",
+    p = sub.add_parser("campaign",
                        description="Run one simulated shift per fleet size and seed and say, "
                                    "per size, whether any had a collision or a stuck AGV.")
     p.add_argument("site", nargs="?", default="printing-factory",
@@ -101,8 +105,6 @@ def _sizes(text: str, available: int, site: str) -> list[int]:
 
 def run(args: argparse.Namespace) -> int:
     """Run the campaign's missing shifts, print the table; see the module docstring."""
-    from sim.campaign import ShiftSpec, load_shift, run_shift, shift_path, summarise
-
     if not (math.isfinite(args.hours) and args.hours > 0):
         raise UserError(f"--hours must be a positive number, got {args.hours}")
     if args.workers < 1:

@@ -15,22 +15,22 @@ from __future__ import annotations
 import argparse
 import logging
 import math
-import os
 from pathlib import Path
 from typing import Any
 
 from agvfleet.cli import UserError
-from agvfleet.commands import check_agvs
+from agvfleet.commands.options import add_connection_arguments, check_agvs, site_argument
 from fleet.dispatch.assignment import Policy
+from fleet.dispatch.service import DispatcherService, ServiceConfig, build_dispatcher
 from fleet.dispatch.store import JobStore
 from fleet.protocol.wire import site_timestamp
 from fleet.runtime.clock import SiteClock
 from fleet.runtime.process import node_session, stop_on_signals
 from fleet.runtime.simwire import SimClock, clock_key
 from fleet.site import load_site
-from fleet.transport import DEFAULT_ENDPOINT, QueryError, configure_process_logging, query_json
+from fleet.transport import QueryError, configure_process_logging, query_json
 
-__all__ = ["add_connection_arguments", "register", "run", "site_argument"]
+__all__ = ["register", "run"]
 
 log = logging.getLogger("agvfleet.commands.dispatcher")
 
@@ -38,28 +38,9 @@ log = logging.getLogger("agvfleet.commands.dispatcher")
 _CLOCK_QUERY_S = 1.0
 
 
-def site_argument(parser: argparse.ArgumentParser) -> None:
-    """The positional SITE (a site file or a bundled site's name)."""
-    parser.add_argument("site", nargs="?", default=os.environ.get("AGVFLEET_SITE",
-                                                                  "printing-factory"),
-                        help="a site file or a bundled site name (default: $AGVFLEET_SITE "
-                             "or printing-factory)")
-
-
-def add_connection_arguments(parser: argparse.ArgumentParser) -> None:
-    """--connect, --config, --allow-remote and --log-level, as every node has them."""
-    parser.add_argument("--connect", action="append", metavar="ENDPOINT",
-                        help=f"the router's endpoint (repeatable; default {DEFAULT_ENDPOINT})")
-    parser.add_argument("--config", metavar="FILE",
-                        help="zenoh json5 client configuration (deploy/*.json5)")
-    parser.add_argument("--allow-remote", action="store_true",
-                        help="accept endpoints that are not loopback (a real site's network)")
-    parser.add_argument("--log-level", default="INFO", help="DEBUG, INFO, WARNING or ERROR")
-
-
 def register(sub: Any) -> None:
     """Add the ``dispatcher`` sub-command."""
-    p = sub.add_parser("dispatcher", help="run the site's dispatcher as a zenoh service",
+    p = sub.add_parser("dispatcher",
                        description="Serve the job API, follow the agents' VDA 5050 states and "
                                    "send them orders, over zenoh.")
     site_argument(p)
@@ -82,8 +63,6 @@ def register(sub: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Serve until SIGINT or SIGTERM."""
-    from fleet.dispatch.service import DispatcherService, ServiceConfig, build_dispatcher
-
     configure_process_logging("dispatcher", args.log_level)
     site = load_site(args.site)
     check_agvs(args.agvs, site)

@@ -17,7 +17,7 @@ import os
 from typing import Any
 
 from agvfleet.cli import UserError
-from agvfleet.commands.dispatcher import add_connection_arguments
+from agvfleet.commands.options import add_connection_arguments
 from fleet.jobs import JobState
 from fleet.kinds import JobKind
 from fleet.protocol import (
@@ -47,7 +47,7 @@ _TIMEOUT_S = 5.0
 
 def register(sub: Any) -> None:
     """Add the ``job`` sub-command and its four actions."""
-    p = sub.add_parser("job", help="submit, follow, cancel and list jobs over zenoh",
+    p = sub.add_parser("job",
                        description="Talk to the site's dispatcher through its job API.")
     actions = p.add_subparsers(dest="action", metavar="ACTION", required=True)
 

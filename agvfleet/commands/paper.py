@@ -24,7 +24,7 @@ __all__ = ["register", "run"]
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add the ``paper`` sub-command."""
     p = sub.add_parser(
-        "paper", help="reproduce the paper's experiments and write a report",
+        "paper",
         description="Reproduce Sang et al. (2024), Appl. Sci. 14, 7551: improved A*, "
                     "improved DWA and their fusion on paper-style 20 x 20 maps, then the "
                     "fusion against traditional DWA on seeded random maps. Writes a Markdown "

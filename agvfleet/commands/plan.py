@@ -66,7 +66,7 @@ def _add_search_options(p: argparse.ArgumentParser, *, corners_default: str) -> 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add the ``plan`` and ``scen`` sub-commands."""
-    p = sub.add_parser("plan", help="plan a path on a map",
+    p = sub.add_parser("plan",
                        description="Plan a path between two cells of a map (MovingAI .map, "
                                    "ROS map_server YAML or agvfleet grid YAML): search, "
                                    "smooth, measure.")
@@ -85,7 +85,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    help="give up after S seconds of search")
     p.set_defaults(func=run_plan)
 
-    s = sub.add_parser("scen", help="check the planner against a MovingAI .scen file",
+    s = sub.add_parser("scen",
                        description="Plan every row of a MovingAI .scen file (unsmoothed) and "
                                    "compare with the optimal lengths it lists.")
     s.add_argument("scen", type=Path, metavar="FILE.scen")

@@ -36,7 +36,6 @@ def register(sub: Any) -> None:
     """Add the ``router`` and ``acl`` sub-commands."""
     router = sub.add_parser(
         "router",
-        help="run the zenoh router every agvfleet process connects to",
         description=(
             "Run a zenoh router in this process. It listens on "
             f"{DEFAULT_ENDPOINT} unless told otherwise, logs a line starting "
@@ -60,7 +59,6 @@ def register(sub: Any) -> None:
 
     acl = sub.add_parser(
         "acl",
-        help="print the zenoh access_control section for a site's router",
         description=(
             "Print, as JSON, the access_control section of a router configuration: agents "
             "publish only their own VDA 5050 topics and receive only their own orders; only "

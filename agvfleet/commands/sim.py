@@ -19,16 +19,19 @@ from pathlib import Path
 from typing import TextIO
 
 from agvfleet.cli import UserError
-from agvfleet.commands import check_agvs
+from agvfleet.commands.options import check_agvs
 from fleet.dispatch.assignment import Policy
 from fleet.site import load_site
+from fleet.viewer.entities import recording_id_for
+from fleet.viewer.rerun_log import FleetRecorder
+from sim.runner import FleetRunner, RunConfig
 
 __all__ = ["format_kpis", "register", "run"]
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add the ``sim`` sub-command."""
-    p = sub.add_parser("sim", help="simulate a site's fleet in lockstep and print its KPIs",
+    p = sub.add_parser("sim",
                        description="Run World + Dispatcher + one AgentController per AGV in one "
                                    "process, in fixed steps, and print the KPIs.")
     p.add_argument("site", nargs="?", default="printing-factory",
@@ -54,8 +57,6 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the simulation; exit status 0 when it ran (the KPIs say how well)."""
-    from sim.runner import FleetRunner, RunConfig
-
     if not (math.isfinite(args.hours) and args.hours > 0):
         raise UserError(f"--hours must be a positive number, got {args.hours}")
     if args.record_every < 1:
@@ -70,9 +71,6 @@ def run(args: argparse.Namespace) -> int:
     runner = FleetRunner(site, config)
     progress = _Progress(sys.stderr) if sys.stderr.isatty() and not args.json else None
     if args.record is not None:
-        from fleet.viewer.entities import recording_id_for
-        from fleet.viewer.rerun_log import FleetRecorder
-
         # One id per scenario and seed: the same run is the same recording, another run
         # of the site (more AGVs, another policy) is not merged with it in the viewer.
         scenario = (f"{site.name}:{args.agvs}:{args.hours:g}h:{args.policy}:"

@@ -28,8 +28,8 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from agvfleet.cli import UserError
-from agvfleet.commands import check_agvs
-from agvfleet.commands.dispatcher import site_argument
+from agvfleet.commands.options import check_agvs, site_argument
+from agvfleet.commands.sim import format_kpis
 from agvfleet.launch import Launched, Launcher, LaunchError, free_endpoint
 from fleet.dispatch.assignment import Policy
 from fleet.protocol import JobStatus, Subtopic, agv_topic_pattern, jobs_status_pattern
@@ -51,7 +51,7 @@ _SUMMARY_S = 5.0
 
 def register(sub: Any) -> None:
     """Add the ``up`` sub-command."""
-    p = sub.add_parser("up", help="run router, dispatcher, agents and world as processes",
+    p = sub.add_parser("up",
                        description="Start the whole fleet as separate processes on loopback, "
                                    "print a live summary, stop them all at the end or on "
                                    "Ctrl-C, and print the KPIs.")
@@ -139,7 +139,6 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(kpis, sort_keys=True))
     else:
-        from agvfleet.commands.sim import format_kpis
         print(format_kpis(kpis))
     return 0
 

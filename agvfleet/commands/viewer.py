@@ -29,8 +29,17 @@ from types import FrameType
 from typing import Any
 
 from agvfleet.cli import UserError
-from agvfleet.commands.dispatcher import add_connection_arguments, site_argument
+from agvfleet.commands.options import add_connection_arguments, site_argument
+from fleet.runtime.process import node_session
+from fleet.site import load_site
 from fleet.telemetry.frames import SiteView, TelemetryFrame
+from fleet.transport import configure_process_logging
+from fleet.viewer.bridge import BridgeConfig, FleetBridge
+from fleet.viewer.entities import recording_id_for
+from fleet.viewer.errors import TelemetryError
+from fleet.viewer.rerun_log import FleetRecorder, RecorderConfig
+from fleet.viewer.rerun_viewer import has_display, open_live_viewer, serve_web, spawn_native
+from fleet.viewer.synthetic import synthetic_frames, synthetic_site
 
 __all__ = ["register", "run", "run_live"]
 
@@ -40,7 +49,7 @@ log = logging.getLogger("agvfleet.commands.viewer")
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add the ``viewer`` sub-command."""
     p = sub.add_parser(
-        "viewer", help="show fleet telemetry in the Rerun viewer (live over zenoh, or a file)",
+        "viewer",
         description="Show a running fleet live (over zenoh), a recording, or a synthetic demo "
                     "in the Rerun viewer: the native viewer where a display exists, otherwise "
                     "the web viewer served on 127.0.0.1 only, with its URL printed; or save "
@@ -75,8 +84,6 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Open ``--rrd``, stream ``--demo``, or bridge the live fleet."""
-    from fleet.viewer.rerun_viewer import has_display
-
     if args.native and not has_display():
         raise UserError("--native needs a display (DISPLAY or WAYLAND_DISPLAY); try --web")
     web = args.web or not (args.native or has_display())
@@ -88,9 +95,6 @@ def run(args: argparse.Namespace) -> int:
     if args.save is not None and not args.save.resolve().parent.is_dir():
         raise UserError(f"--save {args.save}: its directory does not exist")
     if args.demo:
-        from fleet.viewer.entities import recording_id_for
-        from fleet.viewer.synthetic import synthetic_frames, synthetic_site
-
         site = synthetic_site()
         items: Iterable[SiteView | TelemetryFrame] = [site, *synthetic_frames(site, ticks=600)]
         return run_live(items, recording_id=recording_id_for(0, "demo"), save=args.save,
@@ -99,12 +103,6 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run_bridge(args: argparse.Namespace, *, web: bool, show: bool) -> int:
-    from fleet.runtime.process import node_session
-    from fleet.site import load_site
-    from fleet.transport import configure_process_logging
-    from fleet.viewer.bridge import BridgeConfig, FleetBridge
-    from fleet.viewer.errors import TelemetryError
-
     for name in ("period", "duration"):
         value = getattr(args, name)
         if value is not None and not (math.isfinite(value) and value > 0):
@@ -139,9 +137,6 @@ def run_live(items: Iterable[SiteView | TelemetryFrame], *, recording_id: str,
     after the stream ends until it is closed or Ctrl-C; the web viewer's URL is printed on
     stdout. Ctrl-C or SIGTERM during the stream ends it; the file is complete either way.
     """
-    from fleet.viewer.rerun_log import FleetRecorder, RecorderConfig
-    from fleet.viewer.rerun_viewer import open_live_viewer
-
     with _terminate_as_exit():
         if not show:
             if save is None:
@@ -188,8 +183,6 @@ def _log_stream(recorder: Any, items: Iterable[SiteView | TelemetryFrame]) -> bo
 
 
 def _open_file(rrd: Path, *, web: bool, port: int | None, web_port: int | None) -> int:
-    from fleet.viewer.rerun_viewer import serve_web, spawn_native
-
     if not rrd.is_file():
         raise UserError(f"{rrd}: no such recording file")
     with _terminate_as_exit():

@@ -20,12 +20,12 @@ from pathlib import Path
 from typing import Any
 
 from agvfleet.cli import UserError
-from agvfleet.commands import check_agvs
-from agvfleet.commands.dispatcher import add_connection_arguments, site_argument
+from agvfleet.commands.options import add_connection_arguments, check_agvs, site_argument
 from fleet.dispatch.assignment import Policy
 from fleet.runtime.process import node_session, stop_on_signals
 from fleet.site import load_site
 from fleet.transport import configure_process_logging
+from sim.world_node import WorldNode, WorldNodeConfig
 
 __all__ = ["register", "run"]
 
@@ -34,7 +34,7 @@ log = logging.getLogger("agvfleet.commands.world")
 
 def register(sub: Any) -> None:
     """Add the ``world`` sub-command."""
-    p = sub.add_parser("world", help="serve a site's simulated vehicles over zenoh",
+    p = sub.add_parser("world",
                        description="Simulate the site (vehicles, people, pallets, sensors, the "
                                    "production plan) and serve it to the agents over zenoh, "
                                    "in lockstep or in real time.")
@@ -64,8 +64,6 @@ def register(sub: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the world; exit status 0 when the run finished."""
-    from sim.world_node import WorldNode, WorldNodeConfig
-
     configure_process_logging("world", args.log_level)
     site = load_site(args.site)
     check_agvs(args.agvs, site)

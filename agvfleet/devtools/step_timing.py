@@ -33,6 +33,7 @@ from agents.observation import Peers
 from agvfleet.devtools.timers import CallTimer, patched
 from fleet.protocol import HeaderCounter, Subtopic, Waypoint, site_timestamp, transport_order
 from fleet.site import load_site
+from sim.world import World
 
 __all__ = ["StepTiming", "main", "measure"]
 
@@ -51,8 +52,6 @@ class StepTiming:
 
 def measure(*, agvs: int = 20, seconds: float = 60.0, seed: int = 1) -> StepTiming:
     """Run the fleet for ``seconds`` of site time and time every controller step."""
-    from sim.world import World  # the agent core never imports the simulator; this tool may
-
     site = load_site("printing-factory")
     world = World(site, agvs=agvs)
     step = world.reset(seed=seed)
