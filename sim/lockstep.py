@@ -136,7 +136,8 @@ class FleetLedger:
             min_person_separation_m=world.min_person_separation_m,
             stuck_events=counters.get("stuck_events", 0),
             orders_rejected=counters.get("orders_rejected", 0),
-            # the definition: an AGV with a job and no progress for over 120 s
+            # an unresolved deadlock is a stuck event: an AGV with a job and no progress for
+            # over 120 s
             deadlocks_unresolved=counters.get("stuck_events", 0),
         )
 

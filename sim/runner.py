@@ -79,7 +79,7 @@ class RunConfig:
     seed: the world's seed; policy: ``hungarian`` or ``greedy``;
     state_period_s: the steady rate of each agent's state (events come on
     top); store_path: the job store file (None: a temporary file);
-    coordination: traffic coordination on (issue 5) or the purely reactive
+    coordination: traffic coordination on (intents and zone leases) or the purely reactive
     fleet; frame_every: build a telemetry frame every this many ticks (only
     when a frame sink is given).
     """

@@ -1,8 +1,8 @@
 """The factsheet of the project's simulated printing-factory AGV (VDA 5050 §6.15).
 
 A differential-drive load carrier with a lifting deck, free navigation on natural
-landmarks, the limits of Sang et al. (2024) that DESIGN.md takes as defaults
-(2 m/s, 0.7 rad/s, 0.4 m/s^2), and the loads of a print shop: paper reels, pallets
+landmarks, the limits of Sang et al. (2024) as defaults (2 m/s, 0.7 rad/s,
+0.4 m/s^2), and the loads of a print shop: paper reels, pallets
 of printed sheets and finished goods, plate carts, ink containers, waste cages.
 
 The figures that are not in the paper are assumptions of a mid-size carrier:

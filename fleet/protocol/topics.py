@@ -1,8 +1,7 @@
 """Zenoh key expressions of the fleet: the VDA 5050 topics and the job API.
 
 VDA 5050 topics (§6.3, with the suggested levels ``interfaceName/majorVersion/
-manufacturer/serialNumber/topic``) and the fleet's own keys, as DESIGN.md lays them
-out::
+manufacturer/serialNumber/topic``) and the fleet's own keys::
 
     uagv/v2/{manufacturer}/{serialNumber}/{order|instantActions|state|visualization|connection|factsheet}
     fleet/{site}/jobs/submit | fleet/{site}/jobs/{jobId} | fleet/{site}/jobs/cancel

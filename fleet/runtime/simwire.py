@@ -1,6 +1,6 @@
 """Messages between the world, the agents and the dispatcher of a simulated site, and their keys.
 
-Everything here travels under ``fleet/{site}/sim/**`` (DESIGN.md), as JSON of
+Everything here travels under ``fleet/{site}/sim/**``, as JSON of
 :class:`fleet.protocol.wire.ApiModel` models: strict, frozen, unknown fields refused, NaN
 refused, floats written in their shortest exact form (a float survives the trip bit for bit,
 which the lockstep's determinism relies on). Units: m, s, rad, m/s, rad/s, Wh, kg.

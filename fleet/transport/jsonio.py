@@ -107,10 +107,10 @@ def publish_json(
     """Put ``message`` as JSON on ``key_expr``.
 
     ``congestion_control``: BLOCK (default) waits when a link's queue is full, so nothing is
-    lost; zenoh's own default, DROP, discards messages under bursts (a third of 20 000
-    back-to-back 313-byte puts through a loopback router were lost). Use DROP only for
-    periodic messages that the next one supersedes (state, visualization), never for orders,
-    instant actions or job states.
+    lost; zenoh's own default, DROP, discards messages whenever a burst fills a queue, which
+    back-to-back puts do even through a loopback router. Use DROP only for periodic messages
+    that the next one supersedes (state, visualization), never for orders, instant actions
+    or job states.
     """
     session.put(
         key_expr, encode(message), encoding=JSON,
