@@ -4,8 +4,8 @@
   site and their keys under ``fleet/{site}/sim/**``;
 - :mod:`~fleet.runtime.clock`: site time from the wall clock or the world's;
 - :mod:`~fleet.runtime.tokens`: liveliness tokens with change callbacks, the router link;
-- :mod:`~fleet.runtime.api`: queryables and queries in the job API's own reply models;
-- :mod:`~fleet.runtime.inbox`: subscribers that validate strictly and drop bad payloads;
+- :mod:`~fleet.runtime.api`, :mod:`~fleet.runtime.inbox`: the names the nodes use for
+  :mod:`fleet.transport`'s queryables, queries and subscribers of protocol messages;
 - :mod:`~fleet.runtime.process`: a node's signals, stop event and waits.
 """
 

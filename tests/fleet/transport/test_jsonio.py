@@ -11,6 +11,7 @@ import pydantic
 import pytest
 import zenoh
 
+from fleet.protocol.wire import ApiModel
 from fleet.transport import (
     BadPayloadError,
     BadReplyError,
@@ -24,6 +25,7 @@ from fleet.transport import (
     open_session,
     publish_json,
     query_json,
+    serve_bytes,
     serve_json,
     subscribe_json,
     wait_until,
@@ -36,6 +38,13 @@ class State(pydantic.BaseModel):
     serial_number: str = pydantic.Field(alias="serialNumber")
     battery: float = pydantic.Field(ge=0, le=100)
     note: str | None = None
+
+
+class Ping(ApiModel):
+    """A protocol message: parsed strictly by its own from_json."""
+
+    message_type = "ping"
+    n: int = pydantic.Field(ge=0)
 
 
 @pytest.fixture(scope="module")
@@ -156,3 +165,32 @@ def test_no_queryable_means_no_reply(session: zenoh.Session) -> None:
     with pytest.raises(NoReplyError, match=r"no reply to t/nobody within 0\.2 s"):
         query_json(session, "t/nobody", State, timeout_s=0.2)
 
+
+
+def test_a_protocol_message_is_parsed_by_its_own_from_json(session: zenoh.Session) -> None:
+    got: list[Ping] = []
+    bad: list[tuple[str, str]] = []
+    with subscribe_json(session, "t/wire", Ping, lambda k, m: got.append(m), name="node",
+                        on_bad=lambda k, e: bad.append((k, str(e)))) as sub:
+        session.put("t/wire", b'{"n": "1"}')  # strict: a string is no integer
+        publish_json(session, "t/wire", Ping(n=1))
+        wait_until(lambda: len(got) == 1 and len(bad) == 1, timeout_s=PROMPT_S,
+                   what="one message and one drop")
+        assert (sub.stats.received, sub.stats.dropped) == (1, 1)
+    assert got == [Ping(n=1)]
+    assert bad == [("t/wire", "invalid ping message: n: Input should be a valid integer "
+                              "(got '1')")]
+
+
+def test_a_bytes_queryable_hands_its_handler_the_raw_payload(session: zenoh.Session) -> None:
+    def handle(key: str, payload: bytes, parameters: Mapping[str, str]) -> bytes:
+        if payload == b"boom":
+            raise RuntimeError("bug")
+        return Ping(n=len(payload)).to_json()
+
+    with serve_bytes(session, "t/raw", handle, name="node") as queryable:
+        assert query_json(session, "t/raw", Ping, request=b"abc") == Ping(n=3)
+        assert query_json(session, "t/raw", Ping) == Ping(n=0)
+        with pytest.raises(RemoteError, match="internal error in node: RuntimeError"):
+            query_json(session, "t/raw", Ping, request=b"boom")
+        assert (queryable.stats.received, queryable.stats.failed) == (3, 1)
