@@ -19,15 +19,19 @@ from pathlib import Path
 from typing import TextIO
 
 from agvfleet.cli import UserError
+from agvfleet.commands.options import check_agvs
 from fleet.dispatch.assignment import Policy
 from fleet.site import load_site
+from fleet.viewer.entities import recording_id_for
+from fleet.viewer.rerun_log import FleetRecorder
+from sim.runner import FleetRunner, RunConfig
 
 __all__ = ["format_kpis", "register", "run"]
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add the ``sim`` sub-command."""
-    p = sub.add_parser("sim", help="simulate a site's fleet in lockstep and print its KPIs",
+    p = sub.add_parser("sim",
                        description="Run World + Dispatcher + one AgentController per AGV in one "
                                    "process, in fixed steps, and print the KPIs.")
     p.add_argument("site", nargs="?", default="printing-factory",
@@ -53,10 +57,6 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the simulation; exit status 0 when it ran (the KPIs say how well)."""
-    from sim.runner import FleetRunner, RunConfig
-
-    if args.agvs < 1:
-        raise UserError(f"--agvs must be at least 1, got {args.agvs}")
     if not (math.isfinite(args.hours) and args.hours > 0):
         raise UserError(f"--hours must be a positive number, got {args.hours}")
     if args.record_every < 1:
@@ -64,18 +64,13 @@ def run(args: argparse.Namespace) -> int:
     site = load_site(args.site)
     if args.demand_scale is not None:
         site = site.with_demand_scale(args.demand_scale)
-    if args.agvs > len(site.agvs):
-        raise UserError(f"site {site.name!r} has {len(site.agvs)} AGVs; --agvs {args.agvs} "
-                        "is too many")
+    check_agvs(args.agvs, site)
     config = RunConfig(agvs=args.agvs, hours=args.hours, seed=args.seed,
                        policy=Policy(args.policy), store_path=args.store,
                        coordination=not args.no_coordination, frame_every=args.record_every)
     runner = FleetRunner(site, config)
     progress = _Progress(sys.stderr) if sys.stderr.isatty() and not args.json else None
     if args.record is not None:
-        from fleet.viewer.entities import recording_id_for
-        from fleet.viewer.rerun_log import FleetRecorder
-
         # One id per scenario and seed: the same run is the same recording, another run
         # of the site (more AGVs, another policy) is not merged with it in the viewer.
         scenario = (f"{site.name}:{args.agvs}:{args.hours:g}h:{args.policy}:"

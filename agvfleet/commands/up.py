@@ -28,16 +28,16 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from agvfleet.cli import UserError
-from agvfleet.commands.dispatcher import site_argument
+from agvfleet.commands.options import check_agvs, site_argument
+from agvfleet.commands.sim import format_kpis
 from agvfleet.launch import Launched, Launcher, LaunchError, free_endpoint
 from fleet.dispatch.assignment import Policy
 from fleet.protocol import JobStatus, Subtopic, agv_topic_pattern, jobs_status_pattern
-from fleet.runtime.inbox import subscribe_wire
 from fleet.runtime.process import node_session, stop_on_signals
 from fleet.runtime.simwire import SimClock, clock_key
 from fleet.runtime.tokens import TokenTracker
-from fleet.site import load_site
-from fleet.transport import check_endpoints
+from fleet.site import Site, load_site
+from fleet.transport import check_endpoints, subscribe_json
 
 __all__ = ["register", "run"]
 
@@ -51,7 +51,7 @@ _SUMMARY_S = 5.0
 
 def register(sub: Any) -> None:
     """Add the ``up`` sub-command."""
-    p = sub.add_parser("up", help="run router, dispatcher, agents and world as processes",
+    p = sub.add_parser("up",
                        description="Start the whole fleet as separate processes on loopback, "
                                    "print a live summary, stop them all at the end or on "
                                    "Ctrl-C, and print the KPIs.")
@@ -101,9 +101,8 @@ class _Summary:
         return f"[up] t = {t:7.1f} s  agents {agents}/{total}  jobs: {jobs}"
 
 
-def _check(args: argparse.Namespace, agv_count: int) -> None:
-    if not 1 <= args.agvs <= agv_count:
-        raise UserError(f"--agvs must be 1..{agv_count}, got {args.agvs}")
+def _check(args: argparse.Namespace, site: Site) -> None:
+    check_agvs(args.agvs, site)
     for name in ("duration", "speedup"):
         value = getattr(args, name)
         if not (math.isfinite(value) and value > 0):
@@ -115,7 +114,7 @@ def _check(args: argparse.Namespace, agv_count: int) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run the fleet; exit status 0 when the world finished and every process stopped."""
     site = load_site(args.site)
-    _check(args, len(site.agvs))
+    _check(args, site)
     endpoint = args.endpoint or free_endpoint()
     scratch = Path(tempfile.mkdtemp(prefix="agvfleet-up-"))
     log_dir = args.log_dir or scratch / "logs"
@@ -140,7 +139,6 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(kpis, sort_keys=True))
     else:
-        from agvfleet.commands.sim import format_kpis
         print(format_kpis(kpis))
     return 0
 
@@ -193,8 +191,8 @@ def _watch(site: str, endpoint: str, launcher: Launcher, world: Launched, agents
     process that dies meanwhile stops the run."""
     summary = _Summary()
     with node_session(connect=[endpoint], config_file=None, name="up") as session, \
-            subscribe_wire(session, clock_key(site), SimClock, summary.on_clock, name="up"), \
-            subscribe_wire(session, jobs_status_pattern(site), JobStatus, summary.on_job,
+            subscribe_json(session, clock_key(site), SimClock, summary.on_clock, name="up"), \
+            subscribe_json(session, jobs_status_pattern(site), JobStatus, summary.on_job,
                            name="up"), \
             TokenTracker(session, agv_topic_pattern(Subtopic.CONNECTION)) as tokens:
         next_line = time.monotonic() + _SUMMARY_S
