@@ -20,11 +20,12 @@ from typing import TextIO
 
 import numpy as np
 
+from agvfleet.bench.jsonout import add_json_argument, write_json
 from planner.dwa import DwaConfig, DwaMap, Obstacles, dwa_step, refine_grid
 from planner.dwa_reference import dwa_step_loop
 from planner.grid import GridMap
 
-__all__ = ["NAME", "Case", "add_arguments", "bench_map", "run", "run_bench"]
+__all__ = ["NAME", "Case", "add_arguments", "bench_map", "figures", "run", "run_bench"]
 
 NAME = "dwa"
 DESCRIPTION = "one DWA control step: compiled pass vs per-trajectory Python loop"
@@ -156,6 +157,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="timed calls per state (loop)")
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--mode", choices=("improved", "classic"), default="improved")
+    add_json_argument(parser)
 
 
 def run(args: argparse.Namespace, out: TextIO = sys.stdout) -> int:
@@ -164,8 +166,22 @@ def run(args: argparse.Namespace, out: TextIO = sys.stdout) -> int:
         raise ValueError("--states, --repeats and --loop-repeats must be >= 1")
     cfg, cases = run_bench(states=args.states, repeats=args.repeats,
                            loop_repeats=args.loop_repeats, seed=args.seed, mode=args.mode)
-    report(cfg, cases, out)
+    met = report(cfg, cases, out)
+    if args.json is not None:
+        write_json(args.json, NAME, args, figures(cfg, cases, met))
     return 0
+
+
+def figures(cfg: DwaConfig, cases: list[Case], met: bool) -> dict[str, object]:
+    """The printed figures as a JSON-ready mapping (times in us)."""
+    return {
+        "mode": cfg.mode, "samples": cfg.samples, "rollout_steps": cfg.rollout_steps,
+        "rollout_dt_s": cfg.rollout_dt,
+        "cases": [{"name": c.name, "compiled_us": c.compiled_us, "loop_us": c.loop_us,
+                   "speedup": c.speedup, "same_command": c.agree, "states": c.states}
+                  for c in cases],
+        "goals": {"speedup": GOAL_SPEEDUP, "step_us": GOAL_STEP_US, "met": met},
+    }
 
 
 if __name__ == "__main__":

@@ -15,12 +15,13 @@ from __future__ import annotations
 
 import argparse
 import itertools
-import json
 import math
 import os
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from typing import TextIO
+
+from agvfleet.bench.jsonout import add_json_argument, write_json
 
 __all__ = ["add_arguments", "run"]
 
@@ -51,7 +52,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "warehouse 2)")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1,
                         help="parallel runs (default: the number of cores)")
-    parser.add_argument("--json", action="store_true", help="also print every run as JSON")
+    add_json_argument(parser)
 
 
 def _one(case: _Case) -> dict[str, object]:
@@ -92,8 +93,9 @@ def run(args: argparse.Namespace, out: TextIO) -> int:
                   f"{r['deadlocks_resolved']:>6} {r['collisions']:>6} {r['backlog']:>7} "
                   f"{_f(r['real_time_factor'], 1):>6}", file=out)
         print(_verdict(rows), file=out)
-    if args.json:
-        print(json.dumps(results), file=out)
+    if args.json is not None:
+        runs = [{**asdict(c), **r} for c, r in zip(cases, results, strict=True)]
+        write_json(args.json, "fleet", args, {"runs": runs})
     return 0
 
 

@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import json
 import math
 import statistics
 import sys
@@ -46,6 +45,7 @@ import numpy as np
 import numpy.typing as npt
 from scipy import ndimage
 
+from agvfleet.bench.jsonout import add_json_argument, write_json
 from fleet.datafiles import reference_data_dir
 from planner.astar import (
     DEFAULT_WEIGHT_CAP,
@@ -519,8 +519,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="the .scen files of the improved section (default DATA/movingai)")
     parser.add_argument("--weights", default="1.25,1.5,1.75,2,3",
                         help="weight caps W of the improved section")
-    parser.add_argument("--json", type=Path, default=None, metavar="FILE",
-                        help="also write every figure to FILE as JSON")
+    add_json_argument(parser)
 
 
 def _split(text: str, allowed: set[str], what: str) -> list[str]:
@@ -564,5 +563,5 @@ def run(args: argparse.Namespace, out: TextIO = sys.stdout) -> int:
         figures["improved"] = section_improved(scens, weights, out)
     print(f"\n(bench took {time.perf_counter() - t0:.0f} s)", file=out)
     if args.json is not None:
-        args.json.write_text(json.dumps(figures, indent=2))
+        write_json(args.json, NAME, args, figures)
     return 0

@@ -317,6 +317,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="build a telemetry frame every N ticks (default 10: 1 per s)")
     parser.add_argument("--busy-only", action="store_true",
                         help="skip the runs at the site's own demand")
+    from agvfleet.bench.jsonout import add_json_argument
+    add_json_argument(parser)
     # The recording-cost section (issue 7) lives in its own module.
     from agvfleet.bench.sim_record import add_record_arguments
     add_record_arguments(parser)
@@ -356,7 +358,19 @@ def run(args: argparse.Namespace, out: TextIO = sys.stdout) -> int:
                       out=out)
     if cases:
         print(f"DWA per AGV step: {cases[0].dwa}", file=out)
-    report_goal(cases, out)
+    met = report_goal(cases, out)
+    if args.json is not None:
+        from agvfleet.bench.jsonout import write_json
+        write_json(args.json, NAME, args, {
+            "site": site.name, "minutes": args.minutes, "warmup_minutes": round(args.warmup),
+            "seed": args.seed, "goal_rtf": GOAL_RTF, "goal_agvs": GOAL_AGVS, "goal_met": met,
+            "dwa": cases[0].dwa if cases else "",
+            "cases": [{"agvs": c.agvs, "demand_scale": c.demand_scale, "rtf": c.rtf,
+                       "rtf_bare": c.rtf_bare, "sim_s": c.sim_s, "wall_s": c.wall_s,
+                       "driving_share": c.driving_share, "dwa_share": c.dwa_share,
+                       "us_per_agv_tick": {p: c.per_agv_tick_us(p) for p in PARTS},
+                       "jobs_completed": c.jobs_completed, "collisions": c.collisions,
+                       "stuck_events": c.stuck_events} for c in cases]})
     return 0
 
 

@@ -38,6 +38,7 @@ import numpy as np
 import yaml
 import zenoh
 
+from agvfleet.bench.jsonout import add_json_argument, write_json
 from agvfleet.bench.state_load import bench_serials
 from agvfleet.launch import Launcher, free_endpoint
 from fleet.protocol import JobSubmit, JobSubmitReply, Order, jobs_submit_key
@@ -65,6 +66,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--warmup", type=float, default=4.0, help="wall seconds before it")
     parser.add_argument("--jobs-every", type=float, default=0.2, metavar="S",
                         help="one job submitted every S wall seconds in the window")
+    add_json_argument(parser)
 
 
 def _bench_site(folder: Path, agvs: int) -> Path:
@@ -161,6 +163,8 @@ def run(args: argparse.Namespace, out: TextIO = sys.stdout) -> int:
                 load.terminate()
                 load.wait(30)
     _report(args, figures, out)
+    if args.json is not None:
+        write_json(args.json, "transport", args, _figures_json(args, figures))
     return 0
 
 
@@ -215,6 +219,25 @@ def _measure(args: argparse.Namespace, endpoint: str, pid: int) -> _Figures:
 
 def _met(ok: bool) -> str:
     return "met" if ok else "MISSED"
+
+
+def _figures_json(args: argparse.Namespace, f: _Figures) -> dict[str, object]:
+    """The printed figures as a JSON-ready mapping (rates per wall s, times in ms)."""
+    offered = args.agvs * args.rate
+    lat, floor = f.latencies_ms, f.floor_ms
+    p99 = _percentile(lat, 99)
+    return {
+        "agvs": args.agvs, "rate_hz": args.rate, "offered_per_s": offered,
+        "window_s": f.wall_s, "ingested_per_s": f.ingested_per_s, "dropped": f.dropped,
+        "cpu_share": f.cpu_share, "latency_n": len(lat), "submitted": f.submitted,
+        "latency_p50_ms": _percentile(lat, 50), "latency_p99_ms": p99,
+        "latency_mean_ms": statistics.fmean(lat) if lat else None,
+        "latency_max_ms": max(lat) if lat else None,
+        "floor_p50_ms": _percentile(floor, 50), "floor_p99_ms": _percentile(floor, 99),
+        "goals": {"cpu_share": CORE_GOAL, "p99_ms": P99_GOAL_MS,
+                  "cpu_met": f.cpu_share < CORE_GOAL and f.ingested_per_s >= 0.95 * offered,
+                  "p99_met": p99 < P99_GOAL_MS},
+    }
 
 
 def _report(args: argparse.Namespace, f: _Figures, out: TextIO) -> None:
