@@ -166,21 +166,24 @@ def run(args: argparse.Namespace, out: TextIO = sys.stdout) -> int:
         raise ValueError("--states, --repeats and --loop-repeats must be >= 1")
     cfg, cases = run_bench(states=args.states, repeats=args.repeats,
                            loop_repeats=args.loop_repeats, seed=args.seed, mode=args.mode)
-    met = report(cfg, cases, out)
+    report(cfg, cases, out)
     if args.json is not None:
-        write_json(args.json, NAME, args, figures(cfg, cases, met))
+        write_json(args.json, NAME, args, figures(cfg, cases))
     return 0
 
 
-def figures(cfg: DwaConfig, cases: list[Case], met: bool) -> dict[str, object]:
+def figures(cfg: DwaConfig, cases: list[Case]) -> dict[str, object]:
     """The printed figures as a JSON-ready mapping (times in us)."""
+    worst = min(c.speedup for c in cases)
+    ten = next(c for c in cases if c.name.startswith("10"))
     return {
         "mode": cfg.mode, "samples": cfg.samples, "rollout_steps": cfg.rollout_steps,
         "rollout_dt_s": cfg.rollout_dt,
         "cases": [{"name": c.name, "compiled_us": c.compiled_us, "loop_us": c.loop_us,
                    "speedup": c.speedup, "same_command": c.agree, "states": c.states}
                   for c in cases],
-        "goals": {"speedup": GOAL_SPEEDUP, "step_us": GOAL_STEP_US, "met": met},
+        "goals": {"speedup": GOAL_SPEEDUP, "speedup_met": worst >= GOAL_SPEEDUP,
+                  "step_us": GOAL_STEP_US, "step_met": ten.compiled_us <= GOAL_STEP_US},
     }
 
 

@@ -65,11 +65,19 @@ def machine() -> dict[str, Any]:
     }
 
 
+def _word(value: Any) -> str:
+    """A value as typed on a command line: a whole float without its ``.0``."""
+    if isinstance(value, float) and value.is_integer():
+        return str(int(value))
+    return str(value)
+
+
 def _render(action: argparse.Action, value: Any) -> list[str]:
     """The words that set ``action`` to ``value`` on a command line."""
     if isinstance(action, argparse._StoreTrueAction):
         return [action.option_strings[0]] if value else []
-    words = [str(v) for v in value] if isinstance(value, list | tuple) else [str(value)]
+    values = value if isinstance(value, list | tuple) else [value]
+    words = [_word(v) for v in values]
     return words if not action.option_strings else [action.option_strings[0], *words]
 
 

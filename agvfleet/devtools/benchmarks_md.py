@@ -121,8 +121,8 @@ def _dwa(r: Record) -> list[str]:
             f"{r['rollout_steps']} rollout steps; medians over states of per-state medians.",
             "", *_table(["case", "compiled us/step", "Python loop us/step", "speed-up",
                          "same command"], rows), "",
-            f"Goals >= {g['speedup']:g}x the loop and <= {g['step_us']:g} us per step with 10 "
-            f"moving obstacles: {_met(g['met'])}.", ""]
+            f"Goal >= {g['speedup']:g}x the loop: {_met(g['speedup_met'])}; goal <= "
+            f"{g['step_us']:g} us per step with 10 moving obstacles: {_met(g['step_met'])}.", ""]
 
 
 def _transport(r: Record) -> list[str]:
@@ -186,8 +186,8 @@ _RENDER: dict[str, Callable[[Record], list[str]]] = {
     "planner": _planner, "dwa": _dwa, "transport": _transport, "sim": _sim, "fleet": _fleet}
 
 
-def render(records: Sequence[Record]) -> str:
-    """The whole document."""
+def render(records: Sequence[Record], note: str = "") -> str:
+    """The whole document; ``note`` (how the machine was loaded, say) follows the machine."""
     machines: list[dict[str, Any]] = []
     for r in records:
         if r["machine"] not in machines:
@@ -201,15 +201,15 @@ def render(records: Sequence[Record]) -> str:
              "--help`) measure more. Speed goals are printed by the benchmarks, never "
              "checked in tests.", ""]
     if len(machines) == 1:
-        lines += ["## Machine", "", _machine_text(machines[0]) + ".", "",
-                  "Wall-clock figures are this machine's, under whatever else it ran at the "
-                  "time.", ""]
+        lines += ["## Machine", "", _machine_text(machines[0]) + ".", ""]
     else:
         lines += ["## Machines", ""]
         for i, m in enumerate(machines, 1):
             names = ", ".join(r["benchmark"] for r in records if r["machine"] == m)
             lines.append(f"{i}. {_machine_text(m)} ({names})")
         lines.append("")
+    if note:
+        lines += [note, ""]
     descriptions = {b.name: b.description for b in BENCHMARKS}
     for r in records:
         name = r["benchmark"]
@@ -227,9 +227,11 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="folder of benchmark JSON files (default docs/benchmarks)")
     parser.add_argument("--out", type=Path, default=None,
                         help="the Markdown file to write (default: print it)")
+    parser.add_argument("--note", default="",
+                        help="a paragraph after the machine (how loaded it was, say)")
     args = parser.parse_args(argv)
     try:
-        text = render(load_records(args.folder))
+        text = render(load_records(args.folder), note=args.note)
     except ValueError as exc:
         print(f"benchmarks_md: {exc}", file=sys.stderr)
         return 1

@@ -31,7 +31,8 @@ def test_bench_dwa_writes_what_it_prints(capsys: pytest.CaptureFixture[str],
     for case in rec["cases"]:
         assert case["states"] == 2 and case["speedup"] > 0
         assert f"{case['compiled_us']:.1f}" in out   # the printed figure
-    assert isinstance(rec["goals"]["met"], bool)
+    assert isinstance(rec["goals"]["speedup_met"], bool)
+    assert isinstance(rec["goals"]["step_met"], bool)
 
 
 def _write(folder: Path, name: str, record: dict[str, object]) -> None:
@@ -45,7 +46,8 @@ def _dwa_record() -> dict[str, object]:
     return {"mode": "improved", "samples": 75, "rollout_steps": 30, "rollout_dt_s": 0.1,
             "cases": [{"name": "0 moving obstacles", "compiled_us": 41.25, "loop_us": 14000.0,
                        "speedup": 339.4, "same_command": 40, "states": 40}],
-            "goals": {"speedup": 100.0, "step_us": 100.0, "met": True}}
+            "goals": {"speedup": 100.0, "speedup_met": True, "step_us": 100.0,
+                      "step_met": False}}
 
 
 def _fleet_record() -> dict[str, object]:
@@ -62,12 +64,14 @@ def test_the_document_has_a_table_per_benchmark_and_the_machine_once(tmp_path: P
     _write(folder, "dwa", _dwa_record())
     records = load_records(folder)
     assert [r["benchmark"] for r in records] == ["dwa", "fleet"]   # registry order
-    text = render(records)
+    text = render(records, note="Measured on a quiet machine.")
     assert text.count("Test CPU 3000") == 1
+    assert "Measured on a quiet machine." in text
     assert "## dwa" in text and "## fleet" in text
     assert text.index("## dwa") < text.index("## fleet")
     assert "agvfleet bench dwa --fast" in text and "agvfleet bench fleet --fast" in text
     assert "| 0 moving obstacles | 41.2 | 14000 | 339x | 40/40 |" in text
+    assert "loop: met; goal <= 100 us per step with 10 moving obstacles: missed" in text
     assert "| printing-factory | x4 | 5 | coordinated | 116.0 |" in text
     assert "| printing-factory | x4 | 5 | reactive | 112.0 |" in text
 
