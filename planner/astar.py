@@ -62,7 +62,7 @@ Queue = Literal["radix", "binary"]
 
 #: Default cap W of the improved A* weight clamp(1/Q, 1, W). Chosen from the
 #: measurement on all 3999 MovingAI .scen rows with a path (``agvfleet bench planner``,
-#: README "Global planning"): W = 1.75 gives the median row 0.47x the expansions of
+#: docs/benchmarks.md): W = 1.75 gives the median row 0.47x the expansions of
 #: classic A* at 1.03x its cost (W = 1.5: 0.58x at 1.02x; W = 2: 0.44x at 1.04x), and
 #: no path can exceed 1.75 x optimal.
 DEFAULT_WEIGHT_CAP: Final = 1.75

@@ -21,7 +21,7 @@ key                                            from        message
 ``fleet/{site}/dispatcher/report``             dispatcher  queryable: :class:`DispatcherReport`
 =============================================  ==========  ==============================
 
-The lockstep barrier (tick k; see ``README.md``, "The distributed runtime"): the world
+The lockstep barrier (tick k; see ``docs/runtime.md``, "Lockstep"): the world
 publishes :class:`SimClock` k and each agent's :class:`SimObservation` k; each agent publishes
 its visualization, waits for its peers' of tick k, steps, publishes its state if one is due
 and :class:`SimStepped` k naming it; the dispatcher, holding every named state, feeds them in
