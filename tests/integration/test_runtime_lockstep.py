@@ -19,6 +19,8 @@ from tests.integration.procs import ProcessPool, free_port
 NOT_COMPARED = {"wall_seconds", "real_time_factor", "sim_seconds"}
 
 
+# Longer than the default bound: the in-process run, then agvfleet up (whose wait is 600 s).
+@pytest.mark.timeout(900)
 @pytest.mark.parametrize(("agvs", "seconds", "seed", "coordination"), [
     # six AGVs in ten minutes, seed 3: zone leases and AGVs yielding, all over zenoh
     (6, 600.0, 3, True),

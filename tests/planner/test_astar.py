@@ -54,6 +54,7 @@ def test_classic_astar_is_optimal_on_a_sample_of_rows(scen_path: Path, queue: st
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(1200)  # every row of a MovingAI file, with the classic search
 @pytest.mark.parametrize("scen_path", SCEN_FILES, ids=lambda p: p.name)
 def test_classic_astar_is_optimal_on_every_row(scen_path: Path) -> None:
     scen = load_scenario(scen_path)

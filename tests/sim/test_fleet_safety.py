@@ -33,6 +33,7 @@ def test_eight_agvs_for_ten_minutes_touch_nothing_and_do_their_jobs() -> None:
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(900)  # an hour of eight AGVs
 @pytest.mark.parametrize("seed", [1, 2, 3, 4, 5])
 def test_eight_agvs_for_an_hour_touch_nothing_and_do_their_jobs(seed: int) -> None:
     k = _run(seed=seed, hours=1.0)

@@ -163,6 +163,7 @@ def test_paper_command_rejects_bad_arguments(tmp_path: Path,
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(1200)  # the whole report: every study of the paper
 def test_agvfleet_paper_writes_the_report_and_its_four_figures(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["paper", "--out", str(tmp_path), "--maps", "2", "--quiet"]) == 0
@@ -179,6 +180,7 @@ def test_agvfleet_paper_writes_the_report_and_its_four_figures(
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(900)  # eight random maps per size, each controller on each
 def test_the_fusion_beats_traditional_dwa_on_random_maps() -> None:
     rows = random_study(8, seed=3)
     rate = {c: np.mean([r.success for r in rows if r.controller == c])
