@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import contextlib
 import threading
-import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -144,37 +143,34 @@ class JobWatch:
              procs: ProcessPool | None = None) -> JobStatus:
         """Wait until the job's latest state is one of ``states``; AssertionError (with the
         processes' logs) when the bound runs out."""
-        deadline = time.monotonic() + timeout_s
+        def reached() -> bool:
+            seen = self.history.get(job_id, [])
+            return bool(seen) and seen[-1].state.value in states
+
         with self._cond:
-            while True:
-                seen = self.history.get(job_id)
-                if seen and seen[-1].state.value in states:
-                    return seen[-1]
-                left = deadline - time.monotonic()
-                if left <= 0:
-                    got = [j.state.value for j in seen or []]
-                    logs = "" if procs is None else "\n" + procs.report()
-                    raise AssertionError(f"{job_id} did not reach {sorted(states)} within "
-                                         f"{timeout_s:g} s; it went {got}{logs}")
-                self._cond.wait(min(left, 0.1))
+            if self._cond.wait_for(reached, timeout_s):
+                return self.history[job_id][-1]
+            got = [j.state.value for j in self.history.get(job_id, [])]
+        logs = "" if procs is None else "\n" + procs.report()
+        raise AssertionError(f"{job_id} did not reach {sorted(states)} within {timeout_s:g} s; "
+                             f"it went {got}{logs}")
 
     def wait_seen(self, job_id: str, state: str, *, after: int, timeout_s: float,
                   procs: ProcessPool | None = None) -> JobStatus:
         """Wait until the job has been in ``state`` at some point after its ``after``-th
         published state (it may have moved on since)."""
-        deadline = time.monotonic() + timeout_s
+        def hit() -> JobStatus | None:
+            seen = self.history.get(job_id, [])[after:]
+            return next((j for j in seen if j.state.value == state), None)
+
         with self._cond:
-            while True:
-                seen = self.history.get(job_id, [])[after:]
-                hit = next((j for j in seen if j.state.value == state), None)
-                if hit is not None:
-                    return hit
-                left = deadline - time.monotonic()
-                if left <= 0:
-                    logs = "" if procs is None else "\n" + procs.report()
-                    raise AssertionError(f"{job_id} was not {state} within {timeout_s:g} s; "
-                                         f"it went {[j.state.value for j in seen]}{logs}")
-                self._cond.wait(min(left, 0.1))
+            found = self._cond.wait_for(hit, timeout_s)
+            if found is not None:
+                return found
+            got = [j.state.value for j in self.history.get(job_id, [])[after:]]
+        logs = "" if procs is None else "\n" + procs.report()
+        raise AssertionError(f"{job_id} was not {state} within {timeout_s:g} s; "
+                             f"it went {got}{logs}")
 
     def states(self, job_id: str) -> list[JobState]:
         with self._cond:

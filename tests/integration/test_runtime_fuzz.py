@@ -6,10 +6,10 @@ change. A lease query naming another AGV than its key is refused."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import re
 import sqlite3
-import time
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
@@ -59,7 +59,7 @@ from fleet.runtime.simwire import (
     report_key,
     stepped_key,
 )
-from fleet.transport import MAX_PAYLOAD_BYTES, RemoteError
+from fleet.transport import MAX_PAYLOAD_BYTES, RemoteError, WaitTimeoutError, wait_until
 from tests import strategies as proto
 from tests.integration.fleet import SITE, JobWatch, client, start_fleet, submit
 from tests.integration.procs import ManagedProcess, ProcessPool
@@ -210,11 +210,16 @@ def test_bad_payloads_are_answered_or_dropped_and_change_nothing(
     with client(endpoint) as session, JobWatch(session) as jobs:
         # a job in the store, over and done with: nothing may touch it from now on
         job = submit(session, "CUT-in", "FG1")
-        jobs.wait(job, {"ASSIGNED", "TO_PICKUP"}, timeout_s=30.0, procs=procs)
+        # on its way to the pickup: the agent runs its order, so cancelling sends cancelOrder
+        taken = jobs.wait(job, {"TO_PICKUP"}, timeout_s=30.0, procs=procs)
+        assert taken.assigned_agv is not None
+        carrier = fleet.agents[taken.assigned_agv]
+        mark = len(carrier.log_text())
         query_api(session, jobs_cancel_key(SITE), JobCancelReply,
                   payload=JobCancel(job_id=job).to_json(), timeout_s=10.0)
         jobs.wait(job, {"CANCELLED"}, timeout_s=10.0, procs=procs)
-        time.sleep(1.0)  # the cancellation's instant action reaches the agent
+        # the cancellation's instant action has reached the agent
+        carrier.wait_for_log(r"instant action cancelOrder", timeout_s=30.0, start=mark)
         before = _store_rows(fleet.store)
         marks = {name: len(p.log_text()) for name, p in receivers.items()}
 
@@ -256,11 +261,11 @@ def test_bad_payloads_are_answered_or_dropped_and_change_nothing(
             answered.append(error.code.value)
 
         send()
-        # every receiver has logged each bad payload it was sent (they travel asynchronously)
-        deadline = time.monotonic() + 30.0
-        while time.monotonic() < deadline and any(
-                _count(receivers[n], marks[n]) < sent[n] for n in receivers):
-            time.sleep(0.2)
+        # every receiver has logged each bad payload it was sent (they travel asynchronously);
+        # the assertion below says who missed which when the wait runs out
+        with contextlib.suppress(WaitTimeoutError):
+            wait_until(lambda: all(_count(receivers[n], marks[n]) >= sent[n] for n in receivers),
+                       timeout_s=30.0, what="every bad payload logged")
         logged = {n: _count(receivers[n], marks[n]) for n in receivers}
         after = _store_rows(fleet.store)
         # a lease query whose payload names another AGV than its key: an error reply; the

@@ -5,7 +5,6 @@ clock, and the stream ends when it should."""
 from __future__ import annotations
 
 import threading
-import time
 from collections.abc import Callable, Iterator, Mapping
 from datetime import UTC, datetime
 
@@ -18,7 +17,7 @@ from fleet.runtime.api import serve_api
 from fleet.runtime.simwire import SimClock, SimWorld, clock_key, kpis_key, world_key
 from fleet.site import Site, load_site
 from fleet.telemetry.frames import SiteView, TelemetryFrame
-from fleet.transport import undeclare
+from fleet.transport import undeclare, wait_until
 from fleet.viewer.bridge import BridgeConfig, FleetBridge
 from tests.integration.fleet import SITE, client
 from tests.integration.procs import ProcessPool
@@ -47,12 +46,9 @@ class Stream:
                 self._cond.notify_all()
 
     def wait_for(self, test: Callable[[list[SiteView | TelemetryFrame]], bool]) -> None:
-        deadline = time.monotonic() + BOUND_S
         with self._cond:
-            while not test(self.items):
-                left = deadline - time.monotonic()
-                assert left > 0, f"not within {BOUND_S} s; got {len(self.items)} items"
-                self._cond.wait(left)
+            met = self._cond.wait_for(lambda: test(self.items), BOUND_S)
+            assert met, f"not within {BOUND_S} s; got {len(self.items)} items"
 
     def join(self) -> list[TelemetryFrame]:
         self._thread.join(BOUND_S)
@@ -84,10 +80,12 @@ def put_pose(session: zenoh.Session, bridge: FleetBridge, x: float, y: float) ->
     vis = build_visualization(header, position=agv_position(x, y, 0.0, SITE),
                               velocity=Velocity(vx=0.0, vy=0.0, omega=0.0))
     put(session, agv_topic("agvfleet", "agv01", Subtopic.VISUALIZATION), vis.to_json())
-    deadline = time.monotonic() + BOUND_S
-    while (pose := bridge.picture.last_pose("agv01")) is None or pose[:2] != (x, y):
-        assert time.monotonic() < deadline, "the bridge did not hear the visualization"
-        time.sleep(0.01)
+
+    def heard() -> bool:
+        pose = bridge.picture.last_pose("agv01")
+        return pose is not None and pose[:2] == (x, y)
+
+    wait_until(heard, timeout_s=BOUND_S, what="the bridge hears the visualization")
 
 
 def put_clock(session: zenoh.Session, tick: int) -> None:
