@@ -20,6 +20,12 @@ agent working on the job's order (``{jobId}-{attempt}``) moves the job forward t
 agent is; an ASSIGNED job whose order the agent never got is sent again; a job whose load
 may be on board but whose AGV reports another order goes to RECOVERY.
 
+An agent that comes back (restarted, reconnected, or lost and back) running an order the
+dispatcher no longer gives it, say a job's earlier attempt whose job went to another AGV
+meanwhile, gets a ``cancelOrder``; if it reports that order's load picked, the job goes to
+RECOVERY and the AGV sent to pick it up instead is stopped (:func:`withdrawn_order`): one
+load is never carried for one job by two AGVs.
+
 Site time in s.
 """
 
@@ -29,11 +35,12 @@ from fleet.dispatch.fleet_state import FleetState
 from fleet.dispatch.fleet_view import AgvMode, AgvRecord, OrderKind, agent_is_free
 from fleet.dispatch.order_factory import job_order_id
 from fleet.dispatch.sending import send_cancel, send_pending
+from fleet.errors import UnknownJobError
 from fleet.jobs import ASSIGNABLE_STATES, LOAD_MAY_BE_ON_BOARD, Job, JobState
 from fleet.protocol.vda5050 import ActionStatus, State
 
 __all__ = ["absorb", "action_failed", "bind_open_jobs", "check_order_end", "follow_job",
-           "follow_state", "order_rejected", "resynchronise"]
+           "follow_state", "order_rejected", "resynchronise", "withdrawn_order"]
 
 # errorTypes with which an agent refuses an order (fleet.protocol.order_rules.ErrorType)
 _REJECTIONS = frozenset({"validationError", "orderError", "orderUpdateError"})
@@ -89,11 +96,13 @@ def resynchronise(fs: FleetState, record: AgvRecord, state: State, at: float) ->
     fs.event(at, "recovery", f"{record.id} resynchronised (reports order "
              f"{state.order_id or 'none'})", agv_id=record.id)
     record.mode = AgvMode.IDLE if record.agent_free else AgvMode.MOVING
+    ours = False
     for job in fs.store.by_agv(record.id):
         expected = job_order_id(job)
         if state.order_id == expected and job.state is not JobState.QUEUED:
             record.order_id, record.order_kind, record.job_id = expected, OrderKind.JOB, job.id
             record.mode = AgvMode.JOB
+            ours = True
             if job.state is JobState.RECOVERY:
                 fs.event(at, "recovery", f"{job.id} resumes on {record.id}",
                          agv_id=record.id, job_id=job.id)
@@ -107,12 +116,65 @@ def resynchronise(fs: FleetState, record: AgvRecord, state: State, at: float) ->
         elif job.state is JobState.TO_PICKUP:
             fs.transition(job.id, JobState.QUEUED, at,
                           reason=f"{record.id} no longer runs its order")
+    if not ours and state.order_id and not (
+            record.order_kind not in (None, OrderKind.JOB) and state.order_id == record.order_id):
+        # an order of a previous life or of a job since given to another: it is not the
+        # AGV's any more, whatever the record last said
+        record.order_id, record.order_kind, record.job_id = "", None, None
+        withdrawn_order(fs, record, state, at)
     if record.mode is AgvMode.MOVING and not record.order_id:
-        # an order of a previous life, of no job of ours: stop it
+        # an order of a previous life, or of a job since given to another: stop it
+        fs.event(at, "recovery", f"{record.id} runs order {state.order_id or '(none)'}, "
+                 "not one of ours: cancelled", level="warn", agv_id=record.id)
         send_cancel(fs, record, at)
     if record.mode is AgvMode.IDLE:
         record.idle_since = at
     fs.round_needed = True
+
+
+def withdrawn_order(fs: FleetState, record: AgvRecord, state: State, at: float) -> None:
+    """The AGV reports an order of a job it no longer has (its job went to another AGV while
+    it was lost, or the dispatcher restarted since): if the order's pick has started, a
+    load is on board, or the order's drop is done, that job's load is with this AGV or was
+    delivered by it, so the job goes to RECOVERY (see
+    :meth:`~fleet.dispatch.store.JobStore.load_taken`) and an AGV now sent to pick it up
+    is stopped; never done twice. The caller stops the order itself."""
+    job_id, _, attempt = state.order_id.rpartition("-")
+    if not job_id or not attempt.isdigit():
+        return                                  # not a job's order (charge, park, move)
+    try:
+        job = fs.store.get(job_id)
+    except UnknownJobError:
+        return
+    statuses = {a.action_id: a.action_status for a in state.action_states}
+    pick = statuses.get(f"{state.order_id}:pick")
+    delivered = statuses.get(f"{state.order_id}:drop") is ActionStatus.FINISHED
+    carrying = bool(state.loads) or pick in _RUNNING or (
+        pick is ActionStatus.FINISHED and not delivered)
+    if not (carrying or delivered):
+        return                                  # nothing picked: the job goes on as it is
+    if not job.is_open:
+        if carrying:
+            fs.event(at, "recovery", f"{record.id} carries a load on {state.order_id}, "
+                     f"but {job.id} is {job.state}", level="warn", agv_id=record.id,
+                     job_id=job.id)
+        return
+    if job.state is JobState.RECOVERY:
+        return
+    other = fs.agvs.get(job.assigned_agv or "")
+    before_pickup = job.state in (JobState.QUEUED, JobState.ASSIGNED, JobState.TO_PICKUP)
+    fs.counters["recoveries"] += 1
+    reason = f"{record.id} came back with order {state.order_id} and its load picked"
+    job = fs.store.load_taken(job.id, record.id, at=at, reason=reason)
+    fs.event(at, "job_transition", f"{job.id} -> {job.state} ({reason})", level="warn",
+             agv_id=record.id, job_id=job.id)
+    if other is not None and other is not record and before_pickup:
+        if other.pending_job_id == job.id:
+            other.pending_job_id = None
+        if other.job_id == job.id:
+            send_cancel(fs, other, at)          # nothing left to pick up
+    if record.pending_job_id == job.id:
+        record.pending_job_id = None
 
 
 def follow_job(fs: FleetState, record: AgvRecord, state: State, at: float) -> None:

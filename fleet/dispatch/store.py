@@ -392,6 +392,37 @@ class JobStore:
                 self._save(db, job)
         return job
 
+    def load_taken(self, job_id: str, agv: str, *, at: float, reason: str) -> Job:
+        """The job's load was picked by ``agv`` on an attempt the job no longer runs (an AGV
+        that came back after its job went to another): in one commit, the job is assigned to
+        ``agv`` again if it is not yet picked up (the load is there, not at the pickup),
+        stepped to PICKING, and sent to RECOVERY with ``reason``, each step an event at
+        ``at`` (s). A job already picked up (by another AGV too) goes to RECOVERY as it is;
+        one in RECOVERY is returned unchanged. Raises :class:`IllegalTransitionError` for a
+        job that is over.
+        """
+        with self._write() as db:
+            job = self._load(db, job_id)
+            if job.state is JobState.RECOVERY:
+                return job
+            if not job.is_open:
+                raise IllegalTransitionError(job.id, job.state, JobState.RECOVERY,
+                                             "the job is over")
+            steps: list[tuple[JobState, str | None]] = []
+            if job.state in (JobState.QUEUED, JobState.ASSIGNED, JobState.TO_PICKUP):
+                if job.assigned_agv != agv:
+                    steps.append((JobState.ASSIGNED, agv))
+                    steps += [(s, None) for s in forward_path(JobState.ASSIGNED,
+                                                              JobState.PICKING)]
+                else:
+                    steps += [(s, None) for s in forward_path(job.state, JobState.PICKING)]
+            steps.append((JobState.RECOVERY, None))
+            for step, who in steps:
+                job, event = apply_transition(job, step, at=at, agv=who, reason=reason)
+                self._insert_event(db, event)
+            self._save(db, job)
+        return job
+
     # ------------------------------------------------------------------ reads
     def get(self, job_id: str) -> Job:
         """The job with this id; raises :class:`UnknownJobError`."""

@@ -2,7 +2,8 @@
 
 - :func:`agent_lost`: an agent whose liveliness token is gone loses what it held; a job
   not yet picked up goes back to the queue, a job whose load may be on board goes to
-  RECOVERY (never lost, never silently redone).
+  RECOVERY (never lost, never silently redone). A job requeued is no longer the AGV's:
+  should the agent come back still running its order, the order is cancelled.
 - :func:`watch_progress`, every chore period, for each AGV with a job: no progress (it
   moved less than ``progress_m``, no job transition; dwelling for a pick or drop is
   progress) for ``stuck_after_s`` is flagged once (``stuck_events``); an AGV bound for a
@@ -41,6 +42,10 @@ def agent_lost(fs: FleetState, record: AgvRecord, at: float) -> None:
         job = fs.store.get(job_id)
         if job.state in ASSIGNABLE_STATES and job.assigned_agv == serial:
             fs.transition(job_id, JobState.QUEUED, at, reason=f"{serial} lost")
+            if record.job_id == job_id:
+                # the job is no longer this AGV's: were it to come back running the order,
+                # that order is withdrawn (fleet.dispatch.following.withdrawn_order)
+                record.order_id, record.order_kind, record.job_id = "", None, None
         elif job.state in LOAD_MAY_BE_ON_BOARD and job.state is not JobState.RECOVERY:
             fs.counters["recoveries"] += 1
             fs.transition(job_id, JobState.RECOVERY, at,

@@ -1,0 +1,110 @@
+"""Faults that come from outside the dispatcher's happy path: an agent lost and back while
+its job went to another AGV (on scripted agents: one job, never two AGVs carrying it)."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+from fleet.dispatch.fleet_view import AgvMode
+from fleet.dispatch.store import JobStore
+from fleet.errors import IllegalTransitionError
+from fleet.jobs import JobSpec, JobState, Load
+from tests.fleet.dispatch.harness import Harness, ScriptedAgent
+from tests.fleet.dispatch.yard import states_of, transport, yard
+
+
+@pytest.fixture
+def h(tmp_path: Path) -> Iterator[Harness]:
+    """The yard's two AGVs, each having reported once."""
+    harness = Harness(yard(), tmp_path / "jobs.db")
+    harness.step()
+    yield harness
+    harness.close()
+
+
+def _cancels(agent: ScriptedAgent) -> int:
+    return sum(a.action_type == "cancelOrder" for a in agent.instant)
+
+
+def _lost_and_reassigned(h: Harness) -> tuple[str, ScriptedAgent, ScriptedAgent]:
+    """A job on its way to the pickup whose AGV is lost (but still runs its order, as a
+    hung agent or one out of radio reach does) and which goes to the other AGV."""
+    job = h.submit(transport())
+    h.step()
+    h.step()
+    assert h.job(job.id).state is JobState.TO_PICKUP
+    first = h.agent_of(job.id)
+    h.dispatcher.on_agent_lost(first.serial, at=h.t)
+    h.run(3.0, silent=(first.serial,))
+    second = h.agent_of(job.id)
+    assert second is not first and h.job(job.id).state is JobState.TO_PICKUP
+    return job.id, first, second
+
+
+def test_an_agent_back_with_a_withdrawn_order_is_cancelled_and_the_job_done_once(
+        h: Harness) -> None:
+    job_id, first, second = _lost_and_reassigned(h)
+    assert first.order_id == f"{job_id}-1" and first.nodes    # it still runs the old attempt
+    h.step()                                                   # it is heard again
+    assert _cancels(first) == 1
+    assert h.dispatcher.agv(first.serial).job_id is None
+    second.arrive()
+    h.step()
+    second.finish()
+    h.step()
+    second.arrive()
+    second.finish()
+    h.run(3.0)
+    history = states_of(h.store, job_id)
+    assert history[-1] is JobState.DONE and history.count(JobState.PICKING) == 1
+    assert h.job(job_id).assigned_agv == second.serial
+    assert h.dispatcher.agv(first.serial).mode is AgvMode.IDLE
+
+
+def test_an_agent_back_with_the_load_of_a_withdrawn_order_sends_its_job_to_recovery(
+        h: Harness) -> None:
+    job_id, first, second = _lost_and_reassigned(h)
+    first.arrive()                         # out of reach, it went on and picked the load
+    first.finish()
+    assert first.loads
+    h.step()
+    job = h.job(job_id)
+    assert job.state is JobState.RECOVERY and job.assigned_agv == first.serial
+    assert job.failure_reason is not None and first.serial in job.failure_reason
+    assert _cancels(first) == 1 and _cancels(second) == 1    # nothing left to pick up
+    h.run(10.0)
+    history = states_of(h.store, job_id)
+    assert JobState.DONE not in history and history[-1] is JobState.RECOVERY
+    assert h.dispatcher.agv(second.serial).job_id is None
+    assert h.store.verify() == []
+
+
+def test_an_agent_back_with_no_order_of_ours_and_nothing_picked_changes_nothing(
+        h: Harness) -> None:
+    job_id, first, second = _lost_and_reassigned(h)
+    first.nodes, first.order_id, first.statuses = [], "", {}
+    h.step()
+    assert _cancels(first) == 0 and _cancels(second) == 0
+    assert h.job(job_id).state is JobState.TO_PICKUP
+
+
+def test_load_taken_puts_the_load_where_it_is_in_one_commit(tmp_path: Path) -> None:
+    with JobStore(tmp_path / "jobs.db") as store:
+        spec = JobSpec(pickup="A", dropoff="B", load=Load(mass_kg=1.0))
+        job = store.submit(spec, at=0.0).job
+        store.transition(job.id, JobState.ASSIGNED, at=1.0, agv="v2")
+        store.transition(job.id, JobState.TO_PICKUP, at=1.0)
+        taken = store.load_taken(job.id, "v1", at=2.0, reason="v1 has it")
+        assert taken.state is JobState.RECOVERY and taken.assigned_agv == "v1"
+        assert [e.to_state for e in store.events(job.id)][-4:] == [
+            JobState.ASSIGNED, JobState.TO_PICKUP, JobState.PICKING, JobState.RECOVERY]
+        assert store.load_taken(job.id, "v1", at=3.0, reason="again") == taken
+        assert store.verify() == []
+        done = store.submit(JobSpec(pickup="A", dropoff="C", load=Load(mass_kg=1.0)),
+                            at=0.0).job
+        store.transition(done.id, JobState.CANCELLED, at=1.0)
+        with pytest.raises(IllegalTransitionError):
+            store.load_taken(done.id, "v1", at=2.0, reason="late")
