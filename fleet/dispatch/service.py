@@ -4,7 +4,8 @@ One :class:`DispatcherService` wraps one transport-free
 :class:`~fleet.dispatch.dispatcher.Dispatcher`:
 
 - it subscribes to every agent's VDA 5050 ``state`` (validated; a bad one is dropped with a
-  log line, so is a state older than the last one of that AGV) and ``connection`` messages,
+  log line, so is one whose headerId does not follow the last one of that AGV's connection,
+  and one stamped far ahead of the site clock) and ``connection`` messages,
   and watches the agents' liveliness tokens on their ``connection`` topic: a token gone
   (while this node itself has its router) is an agent lost;
 - it serves the job API on ``fleet/{site}/jobs/*`` (submit, cancel, list, and a job id for
@@ -136,6 +137,9 @@ class ServiceConfig:
     reconnect_grace_s: and how long this node must have had its router by then (a router
         that restarts takes every token away for a moment).
     query_timeout_s: bound of a query's wait for the worker.
+    future_tolerance_s: how far (s of site time) a state's timestamp may be ahead of this
+        node's site clock (clocks of different hosts, a world's tick on its way); a state
+        stamped further ahead is dropped, not taken as the newest.
     """
 
     site: str
@@ -145,6 +149,7 @@ class ServiceConfig:
     loss_grace_s: float = 0.25
     reconnect_grace_s: float = 3.0
     query_timeout_s: float = 5.0
+    future_tolerance_s: float = 300.0
     name: str = "dispatcher"
 
 
@@ -155,6 +160,44 @@ class _Tick:
     clock: SimClock
     deadline: float  # monotonic s
     waited_for: set[str] = field(default_factory=set)
+
+
+# headerIds are uint32 and wrap to 0 (VDA 5050 §6.4): "after" is within half the circle
+_HEADER_MOD = 2 ** 32
+# States in a row, each after the one before, all below the mark, that start the count anew
+_RESTART_RUN = 3
+
+
+@dataclass
+class _Sequence:
+    """The headerIds of one agent's states since it connected: a state is taken in when its
+    headerId comes after the highest one taken (modulo the uint32 wrap), whatever its
+    timestamp says (an AGV whose clock is stepped back is still in order). An agent that
+    restarts counts from 0 again: its new connection starts a new sequence (the caller's
+    business), and so do :data:`_RESTART_RUN` states in a row that each follow the last
+    below the mark (a restart unseen, or a mark set by a stray message), so that no single
+    message blinds the dispatcher to an AGV for good."""
+
+    last: int
+    run: list[int] = field(default_factory=list)
+
+    def take(self, header_id: int) -> str:
+        """'' to take the state in, 'restarted' to take it in as the start of a new count,
+        'dropped' to drop it."""
+        step = (header_id - self.last) % _HEADER_MOD
+        if 0 < step < _HEADER_MOD // 2:
+            self.last, self.run = header_id, []
+            return ""
+        if step == 0:
+            return "dropped"                       # the same state again
+        if self.run and 0 < (header_id - self.run[-1]) % _HEADER_MOD < _HEADER_MOD // 2:
+            self.run.append(header_id)
+        else:
+            self.run = [header_id]
+        if len(self.run) >= _RESTART_RUN:
+            self.last, self.run = header_id, []
+            return "restarted"
+        return "dropped"
 
 
 # How many states of one AGV are held for a lockstep tick (only the newest few can be named).
@@ -178,7 +221,7 @@ class DispatcherService:
         self._link = RouterLink(session)
         self._tokens: TokenTracker | None = None
         self._gone: dict[str, float] = {}
-        self._last_stamp: dict[str, tuple[datetime, int]] = {}
+        self._sequences: dict[str, _Sequence] = {}
         self._held: dict[str, dict[int, State]] = {}
         self._stepped: dict[int, dict[str, SimStepped]] = {}
         self._tick: _Tick | None = None
@@ -288,15 +331,11 @@ class DispatcherService:
                 log.warning("%s: dropped states of %r, which is not an AGV of this fleet",
                             self.name, serial)
             return
-        stamp = (state.timestamp, state.header_id)
-        last = self._last_stamp.get(serial)
-        if last is not None and (stamp[0] < last[0] or stamp == last):
+        why = self._out_of_order(state)
+        if why:
             self.states_dropped += 1
-            log.warning("%s: dropped a state of %s out of order (headerId %d of %s after %d "
-                        "of %s)", self.name, serial, state.header_id, state.timestamp,
-                        last[1], last[0])
+            log.warning("%s: dropped a state of %s %s", self.name, serial, why)
             return
-        self._last_stamp[serial] = stamp
         if self.clock.lockstep:
             held = self._held.setdefault(serial, {})
             held[state.header_id] = state
@@ -307,6 +346,34 @@ class DispatcherService:
         self.states_ingested += 1
         self.dispatcher.on_state(state, at=self.clock.now())
         self._flush()
+
+    def _out_of_order(self, state: State) -> str:
+        """Why a state is not taken in ('' if it is): stamped far ahead of the site clock,
+        or not after the last one of its agent's sequence (see :class:`_Sequence`)."""
+        serial = state.serial_number
+        now = self.clock.now()
+        if (self.clock.kind == "wall" or self.clock.tick >= 0) and math.isfinite(now):
+            ahead = (state.timestamp - site_timestamp(now)).total_seconds()
+            if ahead > self.config.future_tolerance_s:
+                return (f"from the future (headerId {state.header_id} stamped "
+                        f"{state.timestamp:%Y-%m-%dT%H:%M:%S}Z, {ahead:.0f} s ahead of the "
+                        "site clock)")
+        sequence = self._sequences.get(serial)
+        if sequence is None:
+            self._sequences[serial] = _Sequence(state.header_id)
+            return ""
+        last = sequence.last
+        verdict = sequence.take(state.header_id)
+        if verdict == "restarted":
+            log.info("%s: the states of %s count again from headerId %d (after %d)",
+                     self.name, serial, state.header_id, last)
+        elif verdict:
+            return f"out of order (headerId {state.header_id} after {last})"
+        return ""
+
+    def _new_sequence(self, serial: str) -> None:
+        """The agent connected anew: its headerIds may start again from 0."""
+        self._sequences.pop(serial, None)
 
     def _on_factsheet(self, key: str, factsheet: Factsheet) -> None:
         log.debug("%s: factsheet of %s", self.name, factsheet.serial_number)
@@ -334,6 +401,7 @@ class DispatcherService:
         if serial is None or serial not in self._known:
             return
         if alive:
+            self._new_sequence(serial)
             if self._gone.pop(serial, None) is not None:
                 log.info("%s: %s is back (liveliness token)", self.name, serial)
             else:
@@ -347,6 +415,8 @@ class DispatcherService:
         if serial not in self._known:
             return
         log.info("%s: %s reports %s", self.name, serial, message.connection_state.value)
+        if message.connection_state is ConnectionState.ONLINE:
+            self._new_sequence(serial)
         if message.connection_state is not ConnectionState.ONLINE:
             self._gone.setdefault(serial, time.monotonic())
 

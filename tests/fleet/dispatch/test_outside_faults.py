@@ -1,5 +1,6 @@
 """Faults that come from outside the dispatcher's happy path: an agent lost and back while
-its job went to another AGV (on scripted agents: one job, never two AGVs carrying it)."""
+its job went to another AGV (on scripted agents: one job, never two AGVs carrying it), and
+the order of an agent's states."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ from pathlib import Path
 import pytest
 
 from fleet.dispatch.fleet_view import AgvMode
+from fleet.dispatch.service import _Sequence
 from fleet.dispatch.store import JobStore
 from fleet.errors import IllegalTransitionError
 from fleet.jobs import JobSpec, JobState, Load
@@ -108,3 +110,17 @@ def test_load_taken_puts_the_load_where_it_is_in_one_commit(tmp_path: Path) -> N
         store.transition(done.id, JobState.CANCELLED, at=1.0)
         with pytest.raises(IllegalTransitionError):
             store.load_taken(done.id, "v1", at=2.0, reason="late")
+
+
+# ======================================================== the order of an agent's states
+def test_states_count_by_header_id_and_a_stray_mark_does_not_blind_for_good() -> None:
+    sequence = _Sequence(10)
+    assert sequence.take(11) == ""              # in order, whatever the timestamps say
+    assert sequence.take(11) == "dropped"       # the same state again
+    assert sequence.take(5) == "dropped"        # a late one
+    assert sequence.take(2 ** 31) == ""         # a stray headerId far ahead
+    # the agent's own states, below that mark: a few in a row start the count anew
+    assert [sequence.take(h) for h in (12, 13, 14, 15)] == ["dropped", "dropped",
+                                                             "restarted", ""]
+    wrapping = _Sequence(2 ** 32 - 1)
+    assert wrapping.take(0) == ""               # headerIds wrap to 0 after the uint32 maximum
