@@ -7,7 +7,9 @@
 
 It logs ``ready: dispatcher ...`` once it serves and one line per event that matters, and
 stops cleanly on SIGINT or SIGTERM (token withdrawn, store closed). Restarted on the same
-store, it recovers every open job.
+store, it recovers every open job. It holds the store's lock while it runs
+(:class:`~fleet.dispatch.store.StoreLock`): a second dispatcher on the same store refuses to
+start, naming the holder, or with ``--standby`` waits and takes over when the first stops.
 """
 
 from __future__ import annotations
@@ -16,18 +18,20 @@ import argparse
 import logging
 import math
 import os
+import threading
 from pathlib import Path
 from typing import Any
 
 from agvfleet.cli import UserError
 from fleet.dispatch.assignment import Policy
-from fleet.dispatch.store import JobStore
+from fleet.dispatch.store import JobStore, StoreLock
+from fleet.errors import StoreError
 from fleet.protocol.wire import site_timestamp
 from fleet.runtime.api import query_api
 from fleet.runtime.clock import SiteClock
 from fleet.runtime.process import node_session, stop_on_signals
 from fleet.runtime.simwire import SimClock, clock_key
-from fleet.site import load_site
+from fleet.site import AgvConfig, Site, load_site
 from fleet.transport import DEFAULT_ENDPOINT, QueryError, configure_process_logging
 
 __all__ = ["add_connection_arguments", "register", "run", "site_argument"]
@@ -76,14 +80,15 @@ def register(sub: Any) -> None:
     p.add_argument("--no-coordination", action="store_true",
                    help="no traffic coordination (zone leases, deadlock resolution): the "
                         "purely reactive fleet")
+    p.add_argument("--standby", action="store_true",
+                   help="if another dispatcher holds the store, wait until it stops and take "
+                        "over (default: refuse to start)")
     add_connection_arguments(p)
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     """Serve until SIGINT or SIGTERM."""
-    from fleet.dispatch.service import DispatcherService, ServiceConfig, build_dispatcher
-
     configure_process_logging("dispatcher", args.log_level)
     site = load_site(args.site)
     if args.agvs is not None and not 1 <= args.agvs <= len(site.agvs):
@@ -94,9 +99,35 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--round-period must be >= 0 s, got {args.round_period}")
     agvs = site.agvs[:args.agvs] if args.agvs is not None else site.agvs
     store_path = args.store or Path(f"{site.name}.jobs.db")
-    with stop_on_signals("dispatcher") as stop, node_session(
-            connect=args.connect, config_file=args.config, name="dispatcher",
-            allow_remote=args.allow_remote) as session:
+    lock = StoreLock(store_path, owner=f"dispatcher of {site.name}")
+    with stop_on_signals("dispatcher") as stop:
+        try:
+            acquired = lock.acquire(wait=args.standby, stop=stop.is_set, on_wait=lambda who:
+                                    log.info("standby: %s is held by %s; waiting for it",
+                                             store_path, who))
+        except StoreError as exc:
+            raise UserError(str(exc)) from None
+        if not acquired:
+            return 0                            # stopped while standing by
+        try:
+            log.info("holding %s", lock.path)
+            return _serve(args, site, agvs, store_path, stop)
+        finally:
+            lock.release()
+
+
+def _serve(args: argparse.Namespace, site: Site, agvs: tuple[AgvConfig, ...],
+           store_path: Path, stop: threading.Event) -> int:
+    """Serve with the store's lock held, until ``stop`` is set."""
+    from fleet.dispatch.service import (
+        DispatcherService,
+        ServiceConfig,
+        SiteTakenError,
+        build_dispatcher,
+    )
+
+    with node_session(connect=args.connect, config_file=args.config, name="dispatcher",
+                      allow_remote=args.allow_remote) as session:
         clock = SiteClock(args.clock)
         if args.clock == "sim":
             # A world already running (a restart): start at its time, not at 0.
@@ -115,6 +146,9 @@ def run(args: argparse.Namespace) -> int:
                                           start_time=clock.now(), timestamp=site_timestamp)
             service = DispatcherService(session, dispatcher, clock,
                                         config=ServiceConfig(site=site.name))
-            service.run(stop)
+            try:
+                service.run(stop)
+            except SiteTakenError as exc:
+                raise UserError(str(exc)) from None
     log.info("stopped")
     return 0

@@ -53,7 +53,7 @@ from fleet.dispatch.assignment import Policy
 from fleet.dispatch.dispatcher import Dispatcher, DispatcherConfig, Outgoing
 from fleet.dispatch.store import JobStore
 from fleet.dispatch.traffic_service import PendingLease, TrafficDesk
-from fleet.errors import JobRejected, UnknownJobError
+from fleet.errors import FleetError, JobRejected, UnknownJobError
 from fleet.jobs import JobState
 from fleet.protocol import (
     JobCancel,
@@ -97,7 +97,8 @@ from fleet.runtime.tokens import RouterLink, TokenTracker
 from fleet.site import AgvConfig, Site
 from fleet.transport import BadRequestError, undeclare
 
-__all__ = ["READY_MESSAGE", "DispatcherService", "ServiceConfig", "build_dispatcher"]
+__all__ = ["READY_MESSAGE", "DispatcherService", "ServiceConfig", "SiteTakenError",
+           "build_dispatcher"]
 
 log = logging.getLogger("fleet.dispatch.service")
 
@@ -140,6 +141,8 @@ class ServiceConfig:
     future_tolerance_s: how far (s of site time) a state's timestamp may be ahead of this
         node's site clock (clocks of different hosts, a world's tick on its way); a state
         stamped further ahead is dropped, not taken as the newest.
+    site_taken_after_s: how long another dispatcher's token must stay live at start for this
+        one to refuse the site (a dispatcher just killed keeps its token for a lease).
     """
 
     site: str
@@ -150,6 +153,7 @@ class ServiceConfig:
     reconnect_grace_s: float = 3.0
     query_timeout_s: float = 5.0
     future_tolerance_s: float = 300.0
+    site_taken_after_s: float = 3.0
     name: str = "dispatcher"
 
 
@@ -200,6 +204,19 @@ class _Sequence:
         return "dropped"
 
 
+# Bound of one look for another dispatcher's token, s.
+_SITE_QUERY_S = 1.0
+
+
+class SiteTakenError(FleetError):
+    """Another dispatcher serves the site: its liveliness token is live on the router."""
+
+    def __init__(self, site: str) -> None:
+        self.site = site
+        super().__init__(f"another dispatcher already serves site {site!r} (its token "
+                         f"{dispatcher_alive_key(site)} is live): one dispatcher per site")
+
+
 # How many states of one AGV are held for a lockstep tick (only the newest few can be named).
 _HELD_STATES = 8
 # Period of the worker's own chores (losses, deadlines), s.
@@ -233,8 +250,11 @@ class DispatcherService:
 
     # ================================================================= running
     def run(self, stop: threading.Event) -> None:
-        """Serve until ``stop`` is set (the worker loop runs in the calling thread)."""
+        """Serve until ``stop`` is set (the worker loop runs in the calling thread).
+
+        Raises :class:`SiteTakenError` if another dispatcher serves the site already."""
         site, man = self.config.site, self.config.manufacturer
+        self._check_alone()
         with contextlib.ExitStack() as stack:
             enter = stack.enter_context
             enter(subscribe_wire(self.session, agv_topic_pattern(Subtopic.STATE), State,
@@ -271,6 +291,21 @@ class DispatcherService:
             self._loop(stop)
             log.info("stopping: %d states taken in, %d dropped", self.states_ingested,
                      self.states_dropped)
+
+    def _check_alone(self) -> None:
+        """Refuse to serve a site whose dispatcher token is live: two dispatchers would both
+        answer the job API and both send orders. A token that goes within
+        ``site_taken_after_s`` is that of a dispatcher just gone (killed, or stopped for
+        this one), whose router has not dropped it yet."""
+        key = dispatcher_alive_key(self.config.site)
+        deadline = time.monotonic() + self.config.site_taken_after_s
+        while True:
+            replies = self.session.liveliness().get(key, timeout=_SITE_QUERY_S)
+            if not any(reply.ok is not None for reply in replies):
+                return
+            if time.monotonic() >= deadline:
+                raise SiteTakenError(self.config.site)
+            time.sleep(_SITE_QUERY_S / 4)
 
     def _put(self, kind: str, item: object) -> None:
         self._queue.put((kind, item))

@@ -36,6 +36,16 @@ wait. Across processes, SQLite's own locking serialises writers
 (``BEGIN IMMEDIATE``, with a busy timeout), and each transition re-reads the
 job inside its transaction, so two writers cannot both move the same job.
 
+One dispatcher per store. Readers (reports, tests, an operator's look) may open a store
+beside a running dispatcher, but two dispatchers on one store would both assign and send
+orders. The dispatcher holds a :class:`StoreLock` on the store while it runs: an exclusive
+``flock`` on ``{store}.lock``, which names its holder (pid, host, since when). A second
+dispatcher is refused with :class:`StoreLockedError` naming that holder, or, as a standby,
+waits for the lock. The kernel drops the lock when its process ends however it ends
+(SIGKILL included), so a killed dispatcher never blocks its restart; the file left behind
+is only a note. ``flock`` is local to one host: the store and its lock belong on a local
+disk, not a network share.
+
 Example::
 
     with JobStore(tmp_path / "jobs.db") as store:
@@ -46,12 +56,17 @@ Example::
 
 from __future__ import annotations
 
+import fcntl
 import itertools
+import os
+import socket
 import sqlite3
 import threading
-from collections.abc import Iterable, Iterator, Mapping
+import time
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass
+from datetime import UTC, datetime
 from enum import StrEnum
 from pathlib import Path
 from types import MappingProxyType, TracebackType
@@ -82,6 +97,8 @@ __all__ = [
     "Durability",
     "JobStore",
     "Recovery",
+    "StoreLock",
+    "StoreLockedError",
     "Submission",
 ]
 
@@ -116,6 +133,101 @@ _TABLES: Final = frozenset({"jobs", "events"})
 # how many parsed jobs a store keeps by their JSON (JobStore._parse)
 _PARSED_JOBS: Final = 512
 _OPEN_SQL: Final = "(" + ",".join(f"'{s.value}'" for s in sorted(OPEN_STATES)) + ")"
+
+
+class StoreLockedError(StoreError):
+    """Another process holds the store's lock: ``holder`` says who (pid, host, since)."""
+
+    def __init__(self, path: str | Path, holder: str) -> None:
+        self.holder = holder
+        super().__init__(path, f"held by another dispatcher ({holder}); one dispatcher per "
+                               "store: stop that one, or start this one with --standby")
+
+
+class StoreLock:
+    """The exclusive claim of one dispatcher on a store file (see the module docstring).
+
+    ``owner`` is written into the lock file with the pid, host and time, for whoever is
+    refused. Use it as a context manager (:meth:`acquire` without waiting), or call
+    :meth:`acquire` and :meth:`release`.
+    """
+
+    def __init__(self, store_path: str | Path, *, owner: str = "dispatcher") -> None:
+        self.store = Path(store_path)
+        self.path = Path(f"{store_path}.lock")
+        self.owner = owner
+        self._fd: int | None = None
+
+    def holder(self) -> str:
+        """What the lock file says of its holder ('unknown' if it says nothing)."""
+        try:
+            text = self.path.read_text(encoding="utf-8", errors="replace").strip()
+        except OSError:
+            return "unknown"
+        return text.splitlines()[0][:200] if text else "unknown"
+
+    def _try(self, fd: int) -> bool:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            return False
+        return True
+
+    def acquire(self, *, wait: bool = False, poll_s: float = 0.5,
+                on_wait: Callable[[str], None] | None = None,
+                stop: Callable[[], bool] | None = None) -> bool:
+        """Take the lock; raise :class:`StoreLockedError` naming the holder if another has it.
+
+        With ``wait``, wait for it instead (a standby): ``on_wait(holder)`` is called once,
+        the lock is tried every ``poll_s`` s, and ``stop()`` true gives up (returns False).
+        """
+        store = self.store
+        if not self.path.parent.is_dir():
+            raise StoreError(store, f"folder {self.path.parent} does not exist")
+        try:
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
+        except OSError as exc:
+            raise StoreError(store, f"cannot open its lock file {self.path}: {exc}") from exc
+        told = False
+        while not self._try(fd):
+            if not wait:
+                holder = self.holder()
+                os.close(fd)
+                raise StoreLockedError(store, holder)
+            if not told and on_wait is not None:
+                on_wait(self.holder())
+            told = True
+            if stop is not None and stop():
+                os.close(fd)
+                return False
+            time.sleep(poll_s)
+        since = datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
+        note = f"{self.owner} pid {os.getpid()} on {socket.gethostname()} since {since}\n"
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, note.encode(), 0)
+        self._fd = fd
+        return True
+
+    def release(self) -> None:
+        """Give the lock up (the file stays: it is only a note). Idempotent."""
+        if self._fd is not None:
+            with_fd, self._fd = self._fd, None
+            os.ftruncate(with_fd, 0)
+            fcntl.flock(with_fd, fcntl.LOCK_UN)
+            os.close(with_fd)
+
+    @property
+    def held(self) -> bool:
+        """Whether this object holds the lock."""
+        return self._fd is not None
+
+    def __enter__(self) -> StoreLock:
+        self.acquire()
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        self.release()
 
 
 class Durability(StrEnum):

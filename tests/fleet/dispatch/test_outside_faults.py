@@ -1,9 +1,10 @@
 """Faults that come from outside the dispatcher's happy path: an agent lost and back while
-its job went to another AGV (on scripted agents: one job, never two AGVs carrying it), and
-the order of an agent's states."""
+its job went to another AGV (on scripted agents: one job, never two AGVs carrying it), the
+order of an agent's states, and the store's lock."""
 
 from __future__ import annotations
 
+import os
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -11,7 +12,7 @@ import pytest
 
 from fleet.dispatch.fleet_view import AgvMode
 from fleet.dispatch.service import _Sequence
-from fleet.dispatch.store import JobStore
+from fleet.dispatch.store import JobStore, StoreLock, StoreLockedError
 from fleet.errors import IllegalTransitionError
 from fleet.jobs import JobSpec, JobState, Load
 from tests.fleet.dispatch.harness import Harness, ScriptedAgent
@@ -124,3 +125,23 @@ def test_states_count_by_header_id_and_a_stray_mark_does_not_blind_for_good() ->
                                                              "restarted", ""]
     wrapping = _Sequence(2 ** 32 - 1)
     assert wrapping.take(0) == ""               # headerIds wrap to 0 after the uint32 maximum
+
+
+# ================================================================= the store's lock
+def test_a_second_holder_of_the_store_lock_is_refused_with_the_holders_pid(
+        tmp_path: Path) -> None:
+    store = tmp_path / "jobs.db"
+    with StoreLock(store, owner="first") as first:
+        assert first.held
+        second = StoreLock(store, owner="second")
+        with pytest.raises(StoreLockedError) as refused:
+            second.acquire()
+        assert f"first pid {os.getpid()}" in str(refused.value)
+        assert str(store) in str(refused.value)
+        told: list[str] = []
+        assert not second.acquire(wait=True, poll_s=0.01, on_wait=told.append,
+                                  stop=lambda: bool(told))
+        assert told and "first pid" in told[0] and not second.held
+    # released (as the kernel does when a holder dies): the next one gets it
+    with StoreLock(store, owner="third") as third:
+        assert third.held and "third pid" in third.holder()
