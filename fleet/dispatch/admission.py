@@ -4,7 +4,9 @@ job can ever be done on this site by this fleet.
 A refused job raises :class:`~fleet.errors.JobRejected` with a code from
 :class:`~fleet.errors.RejectCode` and a reason a person can act on:
 - ``invalid_job``: the payload is not a valid :class:`~fleet.jobs.JobSpec`
-  (each wrong field named with its path);
+  (each wrong field named with its path), or, for a job submitted through the job API
+  (:func:`check_times`), its release time lies beyond :data:`MAX_RELEASE_AHEAD_S` from now
+  or its deadline has passed;
 - ``unknown_station``: the site has no station of that name (close names
   suggested);
 - ``unreachable_station``: no grid path joins the pickup and the drop-off, a
@@ -38,7 +40,12 @@ from fleet.errors import JobRejected, RejectCode
 from fleet.jobs import JobSpec
 from planner.errors import InvalidEndpointError
 
-__all__ = ["check_job", "parse_job_spec"]
+__all__ = ["MAX_RELEASE_AHEAD_S", "check_job", "check_times", "parse_job_spec"]
+
+MAX_RELEASE_AHEAD_S = 30 * 24 * 3600.0
+"""How far ahead of now (s) a job's release_time may lie: a month of site time. A job
+released later than that is a mistake (a time in ms, a year off), and would sit in the
+store unreleased for good."""
 
 
 def parse_job_spec(payload: Mapping[str, Any] | str | bytes) -> JobSpec:
@@ -52,6 +59,20 @@ def parse_job_spec(payload: Mapping[str, Any] | str | bytes) -> JobSpec:
             f"{'.'.join(str(p) for p in err['loc']) or 'job'}: {err['msg']}"
             for err in exc.errors(include_url=False))
         raise JobRejected(RejectCode.INVALID_JOB, problems) from exc
+
+
+def check_times(spec: JobSpec, *, now: float,
+                ahead_s: float = MAX_RELEASE_AHEAD_S) -> None:
+    """Raise ``invalid_job`` for a job submitted at site time ``now`` (s) whose
+    ``release_time`` is more than ``ahead_s`` after it, or whose ``deadline`` has already
+    passed; return None otherwise. A release time in the past is fine (the load is ready)."""
+    if spec.release_time > now + ahead_s:
+        raise JobRejected(RejectCode.INVALID_JOB,
+                          f"release_time: {spec.release_time:g} s is more than "
+                          f"{ahead_s / 86400:g} days after now ({now:.0f} s)")
+    if spec.deadline is not None and spec.deadline <= now:
+        raise JobRejected(RejectCode.INVALID_JOB,
+                          f"deadline: {spec.deadline:g} s has passed (now {now:.0f} s)")
 
 
 def _cell_of(name: str, role: str, station_cells: Mapping[str, Cell]) -> Cell:

@@ -49,6 +49,7 @@ from typing import Any, TypeVar
 
 import zenoh
 
+from fleet.dispatch.admission import check_times
 from fleet.dispatch.assignment import Policy
 from fleet.dispatch.dispatcher import Dispatcher, DispatcherConfig, Outgoing
 from fleet.dispatch.store import JobStore
@@ -74,6 +75,7 @@ from fleet.protocol import (
     jobs_status_pattern,
     parse_agv_topic,
 )
+from fleet.protocol.jobs_api import unprintable
 from fleet.protocol.traffic import WaitReport
 from fleet.protocol.vda5050 import Connection, ConnectionState, Factsheet, State
 from fleet.protocol.wire import site_timestamp
@@ -202,6 +204,16 @@ class _Sequence:
             self.last, self.run = header_id, []
             return "restarted"
         return "dropped"
+
+
+def _loggable(text: str) -> str:
+    """``text`` with every character that would break or disguise a log line (a newline,
+    NUL, a bidirectional override) written as its escape: what clients send is logged, never
+    obeyed by the terminal."""
+    if unprintable(text) is None:
+        return text
+    return "".join(c if c.isprintable() or c == " " else c.encode("unicode_escape").decode()
+                   for c in text)
 
 
 # Bound of one look for another dispatcher's token, s.
@@ -628,18 +640,23 @@ class DispatcherService:
         try:
             request = JobSubmit.from_json(payload)
         except ProtocolError as exc:
-            log.warning("%s: refused a submission: %s", self.name, exc)
+            log.warning("%s: refused a submission: %s", self.name, _loggable(str(exc)))
             return JobSubmitReply(error=api_error(exc))
 
         def work() -> JobSubmitReply:
+            at = self.clock.submit_time()
             try:
-                submission = self.dispatcher.submit(request, at=self.clock.submit_time())
+                # a repeated submission is answered as it was, however late it comes
+                if not (request.client_id
+                        and self.dispatcher.store.find_client_id(request.client_id)):
+                    check_times(request, now=at)
+                submission = self.dispatcher.submit(request, at=at)
             except JobRejected as exc:
-                log.info("%s: rejected a job %s -> %s: %s", self.name, request.pickup,
-                         request.dropoff, exc.reason)
+                log.info("%s: rejected a job %r -> %r: %s", self.name, request.pickup,
+                         request.dropoff, _loggable(exc.reason))
                 return JobSubmitReply(error=api_error(exc))
             if submission.duplicate:
-                log.info("%s: %s submitted again (client id %s)", self.name,
+                log.info("%s: %s submitted again (client id %r)", self.name,
                          submission.job.id, request.client_id)
             self._publish_job_changes()
             if self._free_running():
@@ -652,14 +669,15 @@ class DispatcherService:
         try:
             request = JobCancel.from_json(payload)
         except ProtocolError as exc:
-            log.warning("%s: refused a cancellation: %s", self.name, exc)
+            log.warning("%s: refused a cancellation: %s", self.name, _loggable(str(exc)))
             return JobCancelReply(job_id="?", error=api_error(exc))
 
         def work() -> JobCancelReply:
             try:
                 job = self.dispatcher.cancel(request.job_id, at=self.clock.now())
             except (JobRejected, UnknownJobError) as exc:
-                log.info("%s: did not cancel %s: %s", self.name, request.job_id, exc)
+                log.info("%s: did not cancel %r: %s", self.name, request.job_id,
+                         _loggable(str(exc)))
                 return JobCancelReply(job_id=request.job_id, error=api_error(exc))
             self._flush()
             return JobCancelReply(job_id=job.id, job=JobStatus.from_job(job))
@@ -670,7 +688,7 @@ class DispatcherService:
         try:
             request = JobList.from_json(payload)
         except ProtocolError as exc:
-            log.warning("%s: refused a job list: %s", self.name, exc)
+            log.warning("%s: refused a job list: %s", self.name, _loggable(str(exc)))
             return JobListReply(error=api_error(exc))
 
         def work() -> JobListReply:
@@ -704,7 +722,7 @@ class DispatcherService:
             request = (DispatcherReportRequest.from_json(payload) if payload.strip()
                        else DispatcherReportRequest())
         except ProtocolError as exc:
-            log.warning("%s: refused a report request: %s", self.name, exc)
+            log.warning("%s: refused a report request: %s", self.name, _loggable(str(exc)))
             raise BadRequestError(str(exc)) from exc
 
         def work() -> DispatcherReport:

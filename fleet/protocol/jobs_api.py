@@ -42,7 +42,7 @@ from typing import Annotated, Self
 
 from pydantic import Field, model_validator
 
-from fleet.errors import IllegalTransitionError, JobRejected, UnknownJobError
+from fleet.errors import IllegalTransitionError, JobRejected, StoreError, UnknownJobError
 from fleet.jobs import Job, JobSpec, JobState
 from fleet.protocol.errors import ProtocolError
 from fleet.protocol.wire import ApiModel
@@ -60,6 +60,7 @@ __all__ = [
     "JobSubmit",
     "JobSubmitReply",
     "api_error",
+    "unprintable",
 ]
 
 MAX_LIST_LIMIT = 1000
@@ -103,12 +104,27 @@ def api_error(exc: Exception) -> ApiError:
             code=ApiErrorCode.INVALID_MESSAGE, message=str(exc), field=exc.field or None
         )
     if isinstance(exc, UnknownJobError):
-        return ApiError(code=ApiErrorCode.UNKNOWN_JOB, message=str(exc))
+        # the bare id: where the store lives is the dispatcher's business, not the client's
+        return ApiError(code=ApiErrorCode.UNKNOWN_JOB, message=f"no job {exc.job_id!r}")
     if isinstance(exc, IllegalTransitionError):
         return ApiError(code=ApiErrorCode.ILLEGAL_TRANSITION, message=str(exc))
+    if isinstance(exc, StoreError):
+        return ApiError(code=ApiErrorCode.INTERNAL_ERROR,
+                        message="the job store failed (the dispatcher's log says why)")
     return ApiError(
         code=ApiErrorCode.INTERNAL_ERROR, message=f"{type(exc).__name__}: {exc}"[:500]
     )
+
+
+def unprintable(text: str) -> str | None:
+    """The first character of ``text`` that would change a log line or a display rather
+    than show (a control character such as a newline or NUL, a bidirectional override or
+    another format character, a line or paragraph separator), written as an escape; None
+    if there is none."""
+    for char in text:
+        if not char.isprintable() and char != " ":
+            return char.encode("unicode_escape").decode("ascii")
+    return None
 
 
 def _one_of(result: object, error: ApiError | None, what: str) -> None:
@@ -123,9 +139,21 @@ class JobSubmit(ApiModel, JobSpec):
     """A new job: ``client_id`` (idempotency key), ``kind``, ``pickup`` and ``dropoff``
     station names, ``priority`` 0..1000, ``release_time`` and ``deadline`` (s of site
     time), ``load`` (``mass_kg``, ``type``). Pickup and dropoff must differ; the deadline
-    must be after the release time."""
+    must be after the release time; names hold no control or format characters (a newline,
+    NUL, a bidirectional override: see :func:`unprintable`). The dispatcher also refuses a
+    release time too far ahead and a deadline already past
+    (:func:`fleet.dispatch.admission.check_times`)."""
 
     message_type = "JobSubmit"
+
+    @model_validator(mode="after")
+    def _printable_names(self) -> Self:
+        for name in ("client_id", "pickup", "dropoff"):
+            value = getattr(self, name)
+            bad = unprintable(value) if value is not None else None
+            if bad is not None:
+                raise ValueError(f"{name} holds the character {bad}, which a name may not")
+        return self
 
 
 class JobSubmitReply(ApiModel):

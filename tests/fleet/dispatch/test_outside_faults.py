@@ -1,6 +1,6 @@
 """Faults that come from outside the dispatcher's happy path: an agent lost and back while
 its job went to another AGV (on scripted agents: one job, never two AGVs carrying it), the
-order of an agent's states, and the store's lock."""
+order of an agent's states, the store's lock, and what the job API takes and tells."""
 
 from __future__ import annotations
 
@@ -10,11 +10,20 @@ from pathlib import Path
 
 import pytest
 
+from fleet.dispatch.admission import check_times
 from fleet.dispatch.fleet_view import AgvMode
 from fleet.dispatch.service import _Sequence
 from fleet.dispatch.store import JobStore, StoreLock, StoreLockedError
-from fleet.errors import IllegalTransitionError
+from fleet.errors import (
+    IllegalTransitionError,
+    JobRejected,
+    RejectCode,
+    StoreError,
+    UnknownJobError,
+)
 from fleet.jobs import JobSpec, JobState, Load
+from fleet.protocol.errors import ProtocolError
+from fleet.protocol.jobs_api import ApiErrorCode, JobSubmit, api_error, unprintable
 from tests.fleet.dispatch.harness import Harness, ScriptedAgent
 from tests.fleet.dispatch.yard import states_of, transport, yard
 
@@ -145,3 +154,31 @@ def test_a_second_holder_of_the_store_lock_is_refused_with_the_holders_pid(
     # released (as the kernel does when a holder dies): the next one gets it
     with StoreLock(store, owner="third") as third:
         assert third.held and "third pid" in third.holder()
+
+
+# ============================================================= the job API's hygiene
+def test_names_that_would_forge_a_log_line_are_refused() -> None:
+    for bad in ("RS1\nfleet.dispatch.service WARNING forged", "RS1\x00", "RS1\u202egnp"):
+        with pytest.raises(ProtocolError, match="pickup holds the character"):
+            JobSubmit.from_json(JobSubmit.model_construct(
+                pickup=bad, dropoff="P1-feed", load=Load(mass_kg=1.0)).to_json())
+    assert unprintable("RS1 north") is None
+
+
+def test_a_release_time_far_ahead_and_a_deadline_past_are_refused() -> None:
+    spec = JobSpec(pickup="A", dropoff="B", load=Load(mass_kg=1.0))
+    check_times(spec, now=100.0)
+    with pytest.raises(JobRejected, match="release_time") as far:
+        check_times(spec.model_copy(update={"release_time": 1e308}), now=100.0)
+    assert far.value.code is RejectCode.INVALID_JOB
+    with pytest.raises(JobRejected, match="deadline: 50 s has passed"):
+        check_times(spec.model_copy(update={"deadline": 50.0}), now=100.0)
+    check_times(spec.model_copy(update={"deadline": 150.0}), now=100.0)
+
+
+def test_an_unknown_job_reply_does_not_show_where_the_store_is(tmp_path: Path) -> None:
+    with JobStore(tmp_path / "jobs.db") as store, pytest.raises(UnknownJobError) as unknown:
+        store.get("job-999999")
+    error = api_error(unknown.value)
+    assert error.code is ApiErrorCode.UNKNOWN_JOB and error.message == "no job 'job-999999'"
+    assert str(tmp_path) not in api_error(StoreError(tmp_path / "jobs.db", "corrupt")).message
