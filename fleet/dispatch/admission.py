@@ -5,8 +5,8 @@ A refused job raises :class:`~fleet.errors.JobRejected` with a code from
 :class:`~fleet.errors.RejectCode` and a reason a person can act on:
 - ``invalid_job``: the payload is not a valid :class:`~fleet.jobs.JobSpec`
   (each wrong field named with its path), or, for a job submitted through the job API
-  (:func:`check_times`), its release time lies beyond :data:`MAX_RELEASE_AHEAD_S` from now
-  or its deadline has passed;
+  (:func:`check_submission`), a name holds a control or format character, its release
+  time lies beyond :data:`MAX_RELEASE_AHEAD_S` from now or its deadline has passed;
 - ``unknown_station``: the site has no station of that name (close names
   suggested);
 - ``unreachable_station``: no grid path joins the pickup and the drop-off, a
@@ -38,9 +38,10 @@ from fleet.dispatch.travel import Cell, TravelModel
 from fleet.energy import EnergyModel
 from fleet.errors import JobRejected, RejectCode
 from fleet.jobs import JobSpec
+from fleet.protocol.jobs_api import unprintable
 from planner.errors import InvalidEndpointError
 
-__all__ = ["MAX_RELEASE_AHEAD_S", "check_job", "check_times", "parse_job_spec"]
+__all__ = ["MAX_RELEASE_AHEAD_S", "check_job", "check_submission", "parse_job_spec"]
 
 MAX_RELEASE_AHEAD_S = 30 * 24 * 3600.0
 """How far ahead of now (s) a job's release_time may lie: a month of site time. A job
@@ -61,11 +62,19 @@ def parse_job_spec(payload: Mapping[str, Any] | str | bytes) -> JobSpec:
         raise JobRejected(RejectCode.INVALID_JOB, problems) from exc
 
 
-def check_times(spec: JobSpec, *, now: float,
-                ahead_s: float = MAX_RELEASE_AHEAD_S) -> None:
-    """Raise ``invalid_job`` for a job submitted at site time ``now`` (s) whose
-    ``release_time`` is more than ``ahead_s`` after it, or whose ``deadline`` has already
+def check_submission(spec: JobSpec, *, now: float,
+                     ahead_s: float = MAX_RELEASE_AHEAD_S) -> None:
+    """Raise ``invalid_job`` for a job submitted through the job API at site time ``now``
+    (s) whose ``client_id``, ``pickup`` or ``dropoff`` holds a character that would forge or
+    disguise a log line (:func:`~fleet.protocol.jobs_api.unprintable`), whose
+    ``release_time`` is more than ``ahead_s`` after now, or whose ``deadline`` has already
     passed; return None otherwise. A release time in the past is fine (the load is ready)."""
+    for name in ("client_id", "pickup", "dropoff"):
+        value = getattr(spec, name)
+        bad = unprintable(value) if value is not None else None
+        if bad is not None:
+            raise JobRejected(RejectCode.INVALID_JOB,
+                              f"{name}: holds the character {bad}, which a name may not")
     if spec.release_time > now + ahead_s:
         raise JobRejected(RejectCode.INVALID_JOB,
                           f"release_time: {spec.release_time:g} s is more than "

@@ -49,7 +49,7 @@ from typing import Any, TypeVar
 
 import zenoh
 
-from fleet.dispatch.admission import check_times
+from fleet.dispatch.admission import check_submission
 from fleet.dispatch.assignment import Policy
 from fleet.dispatch.dispatcher import Dispatcher, DispatcherConfig, Outgoing
 from fleet.dispatch.store import JobStore
@@ -212,7 +212,7 @@ def _loggable(text: str) -> str:
     obeyed by the terminal."""
     if unprintable(text) is None:
         return text
-    return "".join(c if c.isprintable() or c == " " else c.encode("unicode_escape").decode()
+    return "".join(c if unprintable(c) is None else c.encode("unicode_escape").decode()
                    for c in text)
 
 
@@ -649,7 +649,7 @@ class DispatcherService:
                 # a repeated submission is answered as it was, however late it comes
                 if not (request.client_id
                         and self.dispatcher.store.find_client_id(request.client_id)):
-                    check_times(request, now=at)
+                    check_submission(request, now=at)
                 submission = self.dispatcher.submit(request, at=at)
             except JobRejected as exc:
                 log.info("%s: rejected a job %r -> %r: %s", self.name, request.pickup,

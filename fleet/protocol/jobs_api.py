@@ -37,6 +37,7 @@ Example::
 
 from __future__ import annotations
 
+import unicodedata
 from enum import StrEnum
 from typing import Annotated, Self
 
@@ -62,6 +63,10 @@ __all__ = [
     "api_error",
     "unprintable",
 ]
+
+# Unicode categories that act on a line rather than show: controls (Cc), formats (Cf, the
+# bidirectional overrides among them), line and paragraph separators, lone surrogates
+_UNPRINTABLE = frozenset({"Cc", "Cf", "Zl", "Zp", "Cs"})
 
 MAX_LIST_LIMIT = 1000
 """Most jobs one JobListReply carries (keeps a reply well under the payload limit)."""
@@ -118,11 +123,11 @@ def api_error(exc: Exception) -> ApiError:
 
 def unprintable(text: str) -> str | None:
     """The first character of ``text`` that would change a log line or a display rather
-    than show (a control character such as a newline or NUL, a bidirectional override or
-    another format character, a line or paragraph separator), written as an escape; None
-    if there is none."""
+    than show (a control character such as a newline or NUL, a format character such as a
+    bidirectional override, a line or paragraph separator), written as an escape; None if
+    there is none."""
     for char in text:
-        if not char.isprintable() and char != " ":
+        if unicodedata.category(char) in _UNPRINTABLE:
             return char.encode("unicode_escape").decode("ascii")
     return None
 
@@ -139,21 +144,12 @@ class JobSubmit(ApiModel, JobSpec):
     """A new job: ``client_id`` (idempotency key), ``kind``, ``pickup`` and ``dropoff``
     station names, ``priority`` 0..1000, ``release_time`` and ``deadline`` (s of site
     time), ``load`` (``mass_kg``, ``type``). Pickup and dropoff must differ; the deadline
-    must be after the release time; names hold no control or format characters (a newline,
-    NUL, a bidirectional override: see :func:`unprintable`). The dispatcher also refuses a
+    must be after the release time. The dispatcher also refuses names holding a control or
+    format character (a newline, NUL, a bidirectional override: see :func:`unprintable`), a
     release time too far ahead and a deadline already past
-    (:func:`fleet.dispatch.admission.check_times`)."""
+    (:func:`fleet.dispatch.admission.check_submission`)."""
 
     message_type = "JobSubmit"
-
-    @model_validator(mode="after")
-    def _printable_names(self) -> Self:
-        for name in ("client_id", "pickup", "dropoff"):
-            value = getattr(self, name)
-            bad = unprintable(value) if value is not None else None
-            if bad is not None:
-                raise ValueError(f"{name} holds the character {bad}, which a name may not")
-        return self
 
 
 class JobSubmitReply(ApiModel):

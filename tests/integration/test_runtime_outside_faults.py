@@ -208,7 +208,7 @@ def test_the_job_api_refuses_forged_names_and_impossible_times_and_hides_the_sto
 
         for bad in (f"RS1\n{forged}", "RS1\x00", "RS1\u202e1SR"):
             reply = ask(pickup=bad)
-            assert reply.error is not None and reply.error.code is ApiErrorCode.INVALID_MESSAGE
+            assert reply.error is not None and reply.error.code is ApiErrorCode.INVALID_JOB
         never = ask(release_time=1e308)
         assert never.error is not None and never.error.code is ApiErrorCode.INVALID_JOB
         assert "release_time" in never.error.message

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from fleet.dispatch.admission import check_times
+from fleet.dispatch.admission import check_submission
 from fleet.dispatch.fleet_view import AgvMode
 from fleet.dispatch.service import _Sequence
 from fleet.dispatch.store import JobStore, StoreLock, StoreLockedError
@@ -22,8 +22,7 @@ from fleet.errors import (
     UnknownJobError,
 )
 from fleet.jobs import JobSpec, JobState, Load
-from fleet.protocol.errors import ProtocolError
-from fleet.protocol.jobs_api import ApiErrorCode, JobSubmit, api_error, unprintable
+from fleet.protocol.jobs_api import ApiErrorCode, api_error, unprintable
 from tests.fleet.dispatch.harness import Harness, ScriptedAgent
 from tests.fleet.dispatch.yard import states_of, transport, yard
 
@@ -159,21 +158,23 @@ def test_a_second_holder_of_the_store_lock_is_refused_with_the_holders_pid(
 # ============================================================= the job API's hygiene
 def test_names_that_would_forge_a_log_line_are_refused() -> None:
     for bad in ("RS1\nfleet.dispatch.service WARNING forged", "RS1\x00", "RS1\u202egnp"):
-        with pytest.raises(ProtocolError, match="pickup holds the character"):
-            JobSubmit.from_json(JobSubmit.model_construct(
-                pickup=bad, dropoff="P1-feed", load=Load(mass_kg=1.0)).to_json())
-    assert unprintable("RS1 north") is None
+        spec = JobSpec(pickup=bad, dropoff="P1-feed", load=Load(mass_kg=1.0))
+        with pytest.raises(JobRejected, match="pickup: holds the character") as refused:
+            check_submission(spec, now=0.0)
+        assert refused.value.code is RejectCode.INVALID_JOB
+        assert unprintable(refused.value.reason) is None      # the reason itself is clean
+    assert unprintable("RS1 north\u00a0\u00e9") is None
 
 
 def test_a_release_time_far_ahead_and_a_deadline_past_are_refused() -> None:
     spec = JobSpec(pickup="A", dropoff="B", load=Load(mass_kg=1.0))
-    check_times(spec, now=100.0)
+    check_submission(spec, now=100.0)
     with pytest.raises(JobRejected, match="release_time") as far:
-        check_times(spec.model_copy(update={"release_time": 1e308}), now=100.0)
+        check_submission(spec.model_copy(update={"release_time": 1e308}), now=100.0)
     assert far.value.code is RejectCode.INVALID_JOB
     with pytest.raises(JobRejected, match="deadline: 50 s has passed"):
-        check_times(spec.model_copy(update={"deadline": 50.0}), now=100.0)
-    check_times(spec.model_copy(update={"deadline": 150.0}), now=100.0)
+        check_submission(spec.model_copy(update={"deadline": 50.0}), now=100.0)
+    check_submission(spec.model_copy(update={"deadline": 150.0}), now=100.0)
 
 
 def test_an_unknown_job_reply_does_not_show_where_the_store_is(tmp_path: Path) -> None:
