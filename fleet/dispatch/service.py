@@ -4,7 +4,8 @@ One :class:`DispatcherService` wraps one transport-free
 :class:`~fleet.dispatch.dispatcher.Dispatcher`:
 
 - it subscribes to every agent's VDA 5050 ``state`` (validated; a bad one is dropped with a
-  log line, so is a state older than the last one of that AGV) and ``connection`` messages,
+  log line, so is one whose headerId does not follow the last one of that AGV's connection,
+  and one stamped far ahead of the site clock) and ``connection`` messages,
   and watches the agents' liveliness tokens on their ``connection`` topic: a token gone
   (while this node itself has its router) is an agent lost;
 - it serves the job API on ``fleet/{site}/jobs/*`` (submit, cancel, list, and a job id for
@@ -48,11 +49,12 @@ from typing import Any, TypeVar
 
 import zenoh
 
+from fleet.dispatch.admission import check_submission
 from fleet.dispatch.assignment import Policy
 from fleet.dispatch.dispatcher import Dispatcher, DispatcherConfig, Outgoing
 from fleet.dispatch.store import JobStore
 from fleet.dispatch.traffic_service import PendingLease, TrafficDesk
-from fleet.errors import JobRejected, UnknownJobError
+from fleet.errors import FleetError, JobRejected, UnknownJobError
 from fleet.jobs import JobState
 from fleet.protocol import (
     JobCancel,
@@ -73,6 +75,7 @@ from fleet.protocol import (
     jobs_status_pattern,
     parse_agv_topic,
 )
+from fleet.protocol.jobs_api import unprintable
 from fleet.protocol.traffic import WaitReport
 from fleet.protocol.vda5050 import Connection, ConnectionState, Factsheet, State
 from fleet.protocol.wire import site_timestamp
@@ -96,7 +99,8 @@ from fleet.runtime.tokens import RouterLink, TokenTracker
 from fleet.site import AgvConfig, Site
 from fleet.transport import BadRequestError, undeclare
 
-__all__ = ["READY_MESSAGE", "DispatcherService", "ServiceConfig", "build_dispatcher"]
+__all__ = ["READY_MESSAGE", "DispatcherService", "ServiceConfig", "SiteTakenError",
+           "build_dispatcher"]
 
 log = logging.getLogger("fleet.dispatch.service")
 
@@ -136,6 +140,11 @@ class ServiceConfig:
     reconnect_grace_s: and how long this node must have had its router by then (a router
         that restarts takes every token away for a moment).
     query_timeout_s: bound of a query's wait for the worker.
+    future_tolerance_s: how far (s of site time) a state's timestamp may be ahead of this
+        node's site clock (clocks of different hosts, a world's tick on its way); a state
+        stamped further ahead is dropped, not taken as the newest.
+    site_taken_after_s: how long another dispatcher's token must stay live at start for this
+        one to refuse the site (a dispatcher just killed keeps its token for a lease).
     """
 
     site: str
@@ -145,6 +154,8 @@ class ServiceConfig:
     loss_grace_s: float = 0.25
     reconnect_grace_s: float = 3.0
     query_timeout_s: float = 5.0
+    future_tolerance_s: float = 300.0
+    site_taken_after_s: float = 3.0
     name: str = "dispatcher"
 
 
@@ -155,6 +166,67 @@ class _Tick:
     clock: SimClock
     deadline: float  # monotonic s
     waited_for: set[str] = field(default_factory=set)
+
+
+# headerIds are uint32 and wrap to 0 (VDA 5050 §6.4): "after" is within half the circle
+_HEADER_MOD = 2 ** 32
+# States in a row, each after the one before, all below the mark, that start the count anew
+_RESTART_RUN = 3
+
+
+@dataclass
+class _Sequence:
+    """The headerIds of one agent's states since it connected: a state is taken in when its
+    headerId comes after the highest one taken (modulo the uint32 wrap), whatever its
+    timestamp says (an AGV whose clock is stepped back is still in order). An agent that
+    restarts counts from 0 again: its new connection starts a new sequence (the caller's
+    business), and so do :data:`_RESTART_RUN` states in a row that each follow the last
+    below the mark (a restart unseen, or a mark set by a stray message), so that no single
+    message blinds the dispatcher to an AGV for good."""
+
+    last: int
+    run: list[int] = field(default_factory=list)
+
+    def take(self, header_id: int) -> str:
+        """'' to take the state in, 'restarted' to take it in as the start of a new count,
+        'dropped' to drop it."""
+        step = (header_id - self.last) % _HEADER_MOD
+        if 0 < step < _HEADER_MOD // 2:
+            self.last, self.run = header_id, []
+            return ""
+        if step == 0:
+            return "dropped"                       # the same state again
+        if self.run and 0 < (header_id - self.run[-1]) % _HEADER_MOD < _HEADER_MOD // 2:
+            self.run.append(header_id)
+        else:
+            self.run = [header_id]
+        if len(self.run) >= _RESTART_RUN:
+            self.last, self.run = header_id, []
+            return "restarted"
+        return "dropped"
+
+
+def _loggable(text: str) -> str:
+    """``text`` with every character that would break or disguise a log line (a newline,
+    NUL, a bidirectional override) written as its escape: what clients send is logged, never
+    obeyed by the terminal."""
+    if unprintable(text) is None:
+        return text
+    return "".join(c if unprintable(c) is None else c.encode("unicode_escape").decode()
+                   for c in text)
+
+
+# Bound of one look for another dispatcher's token, s.
+_SITE_QUERY_S = 1.0
+
+
+class SiteTakenError(FleetError):
+    """Another dispatcher serves the site: its liveliness token is live on the router."""
+
+    def __init__(self, site: str) -> None:
+        self.site = site
+        super().__init__(f"another dispatcher already serves site {site!r} (its token "
+                         f"{dispatcher_alive_key(site)} is live): one dispatcher per site")
 
 
 # How many states of one AGV are held for a lockstep tick (only the newest few can be named).
@@ -178,7 +250,7 @@ class DispatcherService:
         self._link = RouterLink(session)
         self._tokens: TokenTracker | None = None
         self._gone: dict[str, float] = {}
-        self._last_stamp: dict[str, tuple[datetime, int]] = {}
+        self._sequences: dict[str, _Sequence] = {}
         self._held: dict[str, dict[int, State]] = {}
         self._stepped: dict[int, dict[str, SimStepped]] = {}
         self._tick: _Tick | None = None
@@ -190,8 +262,11 @@ class DispatcherService:
 
     # ================================================================= running
     def run(self, stop: threading.Event) -> None:
-        """Serve until ``stop`` is set (the worker loop runs in the calling thread)."""
+        """Serve until ``stop`` is set (the worker loop runs in the calling thread).
+
+        Raises :class:`SiteTakenError` if another dispatcher serves the site already."""
         site, man = self.config.site, self.config.manufacturer
+        self._check_alone()
         with contextlib.ExitStack() as stack:
             enter = stack.enter_context
             enter(subscribe_wire(self.session, agv_topic_pattern(Subtopic.STATE), State,
@@ -228,6 +303,21 @@ class DispatcherService:
             self._loop(stop)
             log.info("stopping: %d states taken in, %d dropped", self.states_ingested,
                      self.states_dropped)
+
+    def _check_alone(self) -> None:
+        """Refuse to serve a site whose dispatcher token is live: two dispatchers would both
+        answer the job API and both send orders. A token that goes within
+        ``site_taken_after_s`` is that of a dispatcher just gone (killed, or stopped for
+        this one), whose router has not dropped it yet."""
+        key = dispatcher_alive_key(self.config.site)
+        deadline = time.monotonic() + self.config.site_taken_after_s
+        while True:
+            replies = self.session.liveliness().get(key, timeout=_SITE_QUERY_S)
+            if not any(reply.ok is not None for reply in replies):
+                return
+            if time.monotonic() >= deadline:
+                raise SiteTakenError(self.config.site)
+            time.sleep(_SITE_QUERY_S / 4)
 
     def _put(self, kind: str, item: object) -> None:
         self._queue.put((kind, item))
@@ -288,15 +378,11 @@ class DispatcherService:
                 log.warning("%s: dropped states of %r, which is not an AGV of this fleet",
                             self.name, serial)
             return
-        stamp = (state.timestamp, state.header_id)
-        last = self._last_stamp.get(serial)
-        if last is not None and (stamp[0] < last[0] or stamp == last):
+        why = self._out_of_order(state)
+        if why:
             self.states_dropped += 1
-            log.warning("%s: dropped a state of %s out of order (headerId %d of %s after %d "
-                        "of %s)", self.name, serial, state.header_id, state.timestamp,
-                        last[1], last[0])
+            log.warning("%s: dropped a state of %s %s", self.name, serial, why)
             return
-        self._last_stamp[serial] = stamp
         if self.clock.lockstep:
             held = self._held.setdefault(serial, {})
             held[state.header_id] = state
@@ -307,6 +393,34 @@ class DispatcherService:
         self.states_ingested += 1
         self.dispatcher.on_state(state, at=self.clock.now())
         self._flush()
+
+    def _out_of_order(self, state: State) -> str:
+        """Why a state is not taken in ('' if it is): stamped far ahead of the site clock,
+        or not after the last one of its agent's sequence (see :class:`_Sequence`)."""
+        serial = state.serial_number
+        now = self.clock.now()
+        if (self.clock.kind == "wall" or self.clock.tick >= 0) and math.isfinite(now):
+            ahead = (state.timestamp - site_timestamp(now)).total_seconds()
+            if ahead > self.config.future_tolerance_s:
+                return (f"from the future (headerId {state.header_id} stamped "
+                        f"{state.timestamp:%Y-%m-%dT%H:%M:%S}Z, {ahead:.0f} s ahead of the "
+                        "site clock)")
+        sequence = self._sequences.get(serial)
+        if sequence is None:
+            self._sequences[serial] = _Sequence(state.header_id)
+            return ""
+        last = sequence.last
+        verdict = sequence.take(state.header_id)
+        if verdict == "restarted":
+            log.info("%s: the states of %s count again from headerId %d (after %d)",
+                     self.name, serial, state.header_id, last)
+        elif verdict:
+            return f"out of order (headerId {state.header_id} after {last})"
+        return ""
+
+    def _new_sequence(self, serial: str) -> None:
+        """The agent connected anew: its headerIds may start again from 0."""
+        self._sequences.pop(serial, None)
 
     def _on_factsheet(self, key: str, factsheet: Factsheet) -> None:
         log.debug("%s: factsheet of %s", self.name, factsheet.serial_number)
@@ -334,6 +448,7 @@ class DispatcherService:
         if serial is None or serial not in self._known:
             return
         if alive:
+            self._new_sequence(serial)
             if self._gone.pop(serial, None) is not None:
                 log.info("%s: %s is back (liveliness token)", self.name, serial)
             else:
@@ -347,6 +462,8 @@ class DispatcherService:
         if serial not in self._known:
             return
         log.info("%s: %s reports %s", self.name, serial, message.connection_state.value)
+        if message.connection_state is ConnectionState.ONLINE:
+            self._new_sequence(serial)
         if message.connection_state is not ConnectionState.ONLINE:
             self._gone.setdefault(serial, time.monotonic())
 
@@ -523,18 +640,23 @@ class DispatcherService:
         try:
             request = JobSubmit.from_json(payload)
         except ProtocolError as exc:
-            log.warning("%s: refused a submission: %s", self.name, exc)
+            log.warning("%s: refused a submission: %s", self.name, _loggable(str(exc)))
             return JobSubmitReply(error=api_error(exc))
 
         def work() -> JobSubmitReply:
+            at = self.clock.submit_time()
             try:
-                submission = self.dispatcher.submit(request, at=self.clock.submit_time())
+                # a repeated submission is answered as it was, however late it comes
+                if not (request.client_id
+                        and self.dispatcher.store.find_client_id(request.client_id)):
+                    check_submission(request, now=at)
+                submission = self.dispatcher.submit(request, at=at)
             except JobRejected as exc:
-                log.info("%s: rejected a job %s -> %s: %s", self.name, request.pickup,
-                         request.dropoff, exc.reason)
+                log.info("%s: rejected a job %r -> %r: %s", self.name, request.pickup,
+                         request.dropoff, _loggable(exc.reason))
                 return JobSubmitReply(error=api_error(exc))
             if submission.duplicate:
-                log.info("%s: %s submitted again (client id %s)", self.name,
+                log.info("%s: %s submitted again (client id %r)", self.name,
                          submission.job.id, request.client_id)
             self._publish_job_changes()
             if self._free_running():
@@ -547,14 +669,15 @@ class DispatcherService:
         try:
             request = JobCancel.from_json(payload)
         except ProtocolError as exc:
-            log.warning("%s: refused a cancellation: %s", self.name, exc)
+            log.warning("%s: refused a cancellation: %s", self.name, _loggable(str(exc)))
             return JobCancelReply(job_id="?", error=api_error(exc))
 
         def work() -> JobCancelReply:
             try:
                 job = self.dispatcher.cancel(request.job_id, at=self.clock.now())
             except (JobRejected, UnknownJobError) as exc:
-                log.info("%s: did not cancel %s: %s", self.name, request.job_id, exc)
+                log.info("%s: did not cancel %r: %s", self.name, request.job_id,
+                         _loggable(str(exc)))
                 return JobCancelReply(job_id=request.job_id, error=api_error(exc))
             self._flush()
             return JobCancelReply(job_id=job.id, job=JobStatus.from_job(job))
@@ -565,7 +688,7 @@ class DispatcherService:
         try:
             request = JobList.from_json(payload)
         except ProtocolError as exc:
-            log.warning("%s: refused a job list: %s", self.name, exc)
+            log.warning("%s: refused a job list: %s", self.name, _loggable(str(exc)))
             return JobListReply(error=api_error(exc))
 
         def work() -> JobListReply:
@@ -599,7 +722,7 @@ class DispatcherService:
             request = (DispatcherReportRequest.from_json(payload) if payload.strip()
                        else DispatcherReportRequest())
         except ProtocolError as exc:
-            log.warning("%s: refused a report request: %s", self.name, exc)
+            log.warning("%s: refused a report request: %s", self.name, _loggable(str(exc)))
             raise BadRequestError(str(exc)) from exc
 
         def work() -> DispatcherReport:
