@@ -40,6 +40,7 @@ from fleet.errors import JobRejected, RejectCode
 from fleet.jobs import JobSpec
 from fleet.protocol.jobs_api import unprintable
 from planner.errors import InvalidEndpointError
+from planner.validation import validation_problems
 
 __all__ = ["MAX_RELEASE_AHEAD_S", "check_job", "check_submission", "parse_job_spec"]
 
@@ -56,9 +57,8 @@ def parse_job_spec(payload: Mapping[str, Any] | str | bytes) -> JobSpec:
             return JobSpec.model_validate_json(payload)
         return JobSpec.model_validate(payload)
     except ValidationError as exc:
-        problems = "; ".join(
-            f"{'.'.join(str(p) for p in err['loc']) or 'job'}: {err['msg']}"
-            for err in exc.errors(include_url=False))
+        problems = "; ".join(f"{path or 'job'}: {reason}"
+                             for path, reason in validation_problems(exc))
         raise JobRejected(RejectCode.INVALID_JOB, problems) from exc
 
 
