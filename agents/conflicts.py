@@ -20,7 +20,7 @@ import numpy as np
 from agents.traffic_kernel import closest_approach
 
 if TYPE_CHECKING:
-    from agents.traffic import FloatArray, Intent, TrafficConfig, TrafficMap
+    from agents.traffic_model import FloatArray, Intent, TrafficConfig, TrafficMap
 
 __all__ = ["ConflictRules", "Episode"]
 

@@ -51,18 +51,19 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 
 import numpy as np
 import numpy.typing as npt
 
 from agents.actions import ActionRunner
 from agents.chargers import ChargerCheck, no_chargers
+from agents.controller_model import ControllerConfig, Detour, NodeTarget
 from agents.errors import AgentErrorType, AgentInputError, agent_error, reject_order
 from agents.instant import InstantActionHandling, InstantHandler, InstantOutcome
 from agents.known_map import KnownMap
 from agents.observation import ObservationLike, PeerLike, Peers
-from agents.obstacles import MergeConfig, ObstacleMerger
+from agents.obstacles import ObstacleMerger
 from agents.reporting import RECOVERING, StateReporting
 from fleet.energy import EnergyModel
 from fleet.protocol import (
@@ -110,73 +111,6 @@ ORDER_ACTIONS = frozenset({"pick", "drop", "startCharging", "stopCharging"})
 (``orderError``, §6.6.4.2)."""
 
 _NO_PEERS = Peers.none()
-
-
-@dataclass(frozen=True)
-class ControllerConfig:
-    """Tolerances and conventions of the controller (SI units).
-
-    ``node_tolerance_m``: how close counts as on a node whose ``allowedDeviationXY`` is
-    unset or 0 (§6.6.6: "the normal tolerance of the AGV manufacturer"), and how close
-    to its first node a new order must start. ``new_base_distance_m``: the remaining
-    path below which the AGV asks for a new base (``newBaseRequest``) when the order has
-    a horizon. ``still_speed``: |v| (m/s) and |w| (rad/s) below which the AGV is not
-    ``driving``. ``fresh_plan_after_s``: after this long without a path to the node, the
-    planner is made afresh (it forgets the obstacles it stamped, some may have gone).
-    ``no_progress_s``, ``progress_m``: the AGV's own watchdog, over the planner's: when
-    the remaining path has not shrunk by ``progress_m`` in ``no_progress_s`` while it
-    is meant to drive (two AGVs that keep replanning round each other never trip the
-    planner's), it reports being stuck and plans afresh.
-    ``uninterruptible``: running action types a cancelOrder lets finish
-    (a lift half raised is finished, §6.6.3). ``load_capacity``: loads on board at once.
-    """
-
-    node_tolerance_m: float = 0.5
-    new_base_distance_m: float = 5.0
-    still_speed: float = 1e-3
-    fresh_plan_after_s: float = 10.0
-    no_progress_s: float = 30.0
-    progress_m: float = 0.5
-    uninterruptible: frozenset[str] = frozenset({"pick", "drop"})
-    load_capacity: int = 1
-    load_position: str = "deck"
-    merge: MergeConfig = field(default_factory=MergeConfig)
-
-    def __post_init__(self) -> None:
-        for name in ("node_tolerance_m", "new_base_distance_m", "still_speed",
-                     "fresh_plan_after_s", "no_progress_s", "progress_m"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0):
-                raise AgentInputError(f"ControllerConfig.{name} must be a finite number >= 0, "
-                                      f"got {value}")
-        if self.load_capacity < 1:
-            raise AgentInputError(f"ControllerConfig.load_capacity must be >= 1, "
-                                  f"got {self.load_capacity}")
-
-
-@dataclass
-class _Target:
-    """The node the AGV drives to, with what the planner and the traversal need."""
-
-    node: Node
-    x: float
-    y: float
-    theta: float | None
-    tol_xy: float
-    tol_theta: float
-    stop: bool
-    planner: FusionPlanner | None = None
-
-
-@dataclass
-class _Detour:
-    """A refuge the traffic layer sent the AGV to (m), and the planner that drives there."""
-
-    x: float
-    y: float
-    planner: FusionPlanner | None = None
-    decision: Decision | None = None
-    done: bool = False
 
 
 _NO_LEG = np.zeros((0, 2))
@@ -282,7 +216,7 @@ class AgentController(InstantActionHandling, StateReporting):
         dwa = self.fusion.dwa
         self._merger = ObstacleMerger(self.config.merge, horizon_s=dwa.predict_time,
                                       speed_mps=dwa.max_speed, radius_m=dwa.robot_radius)
-        self._target: _Target | None = None
+        self._target: NodeTarget | None = None
         self._decision: Decision | None = None
         self._mode = "idle"
         self._loads: tuple[Load, ...] = ()
@@ -297,7 +231,7 @@ class AgentController(InstantActionHandling, StateReporting):
         self._hold: str | None = None
         self._known_leg_cache: tuple[tuple[str, float, float, tuple[int, int]],
                                      npt.NDArray[np.float64]] | None = None
-        self._detour: _Detour | None = None
+        self._detour: Detour | None = None
         self._fatal = False
         self._stalled = False
         self._no_path_since = math.inf
@@ -479,7 +413,7 @@ class AgentController(InstantActionHandling, StateReporting):
         if not (math.isfinite(x) and math.isfinite(y)):
             raise AgentInputError(f"detour: the refuge must be finite metres, got ({x}, {y})")
         self.hold(reason)
-        self._detour = _Detour(float(x), float(y))
+        self._detour = Detour(float(x), float(y))
 
     @property
     def velocity(self) -> tuple[float, float]:
@@ -664,7 +598,7 @@ class AgentController(InstantActionHandling, StateReporting):
             self._target.planner = None
 
     # --------------------------------------------------------------- nodes
-    def _advance_nodes(self, t: float) -> _Target | None:
+    def _advance_nodes(self, t: float) -> NodeTarget | None:
         """Traverse every released node the AGV already stands on; the next one to drive
         to (None: the base is done, or the AGV must wait for its actions)."""
         while True:
@@ -682,7 +616,7 @@ class AgentController(InstantActionHandling, StateReporting):
             if self._runner.blocks_driving or self._charging:
                 return None
 
-    def _on_node(self, target: _Target) -> bool:
+    def _on_node(self, target: NodeTarget) -> bool:
         """Whether the AGV already counts as on ``target`` without driving (§6.10.2)."""
         if math.hypot(target.x - self._x, target.y - self._y) > target.tol_xy:
             return False
@@ -691,13 +625,13 @@ class AgentController(InstantActionHandling, StateReporting):
             return False
         return not (target.stop and self._driving)
 
-    def _target_for(self, node: Node) -> _Target:
+    def _target_for(self, node: Node) -> NodeTarget:
         pos = node.node_position
         assert pos is not None  # the capabilities require positions on released nodes
         tol_xy = pos.allowed_deviation_xy or self.config.node_tolerance_m
         tol_theta = (pos.allowed_deviation_theta if pos.allowed_deviation_theta
                      else self.fusion.heading_tolerance_rad)
-        return _Target(node, pos.x, pos.y, pos.theta, tol_xy, tol_theta, self._stops_at(node))
+        return NodeTarget(node, pos.x, pos.y, pos.theta, tol_xy, tol_theta, self._stops_at(node))
 
     def _stops_at(self, node: Node) -> bool:
         """A node with actions, with a theta to assume, or ending the base is stopped at."""
@@ -706,7 +640,7 @@ class AgentController(InstantActionHandling, StateReporting):
         has_theta = node.node_position is not None and node.node_position.theta is not None
         return bool(node.actions) or has_theta or last
 
-    def _planner_for(self, target: _Target) -> FusionPlanner:
+    def _planner_for(self, target: NodeTarget) -> FusionPlanner:
         base = self.fusion
         edge = next((e for e in self._ctx.edges
                      if e.sequence_id == target.node.sequence_id - 1), None)

@@ -28,7 +28,7 @@ from fleet.protocol import (
 
 if TYPE_CHECKING:
     from agents.actions import ActionRunner
-    from agents.controller import ControllerConfig
+    from agents.controller_model import ControllerConfig
 
 __all__ = ["InstantActionHandling", "InstantHandler", "InstantOutcome"]
 

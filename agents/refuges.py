@@ -19,7 +19,7 @@ from planner.distance_field import distance_field
 from planner.grid import GridMap
 
 if TYPE_CHECKING:
-    from agents.traffic import Intent, TrafficConfig, TrafficMap
+    from agents.traffic_model import Intent, TrafficConfig, TrafficMap
 
 __all__ = ["find_refuge"]
 

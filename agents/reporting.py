@@ -39,9 +39,9 @@ from fleet.telemetry.frames import AgvView
 
 if TYPE_CHECKING:
     from agents.actions import ActionRunner
-    from agents.controller import ControllerConfig, _Detour, _Target
+    from agents.controller_model import ControllerConfig, Detour, NodeTarget
     from fleet.energy import EnergyModel
-    from planner.fusion import Decision
+    from planner.fusion_types import Decision
 
 __all__ = ["RECOVERING", "StateReporting"]
 
@@ -73,8 +73,8 @@ class StateReporting:
         _driving: bool
         _ctx: OrderContext
         _runner: ActionRunner
-        _target: _Target | None
-        _detour: _Detour | None
+        _target: NodeTarget | None
+        _detour: Detour | None
         _decision: Decision | None
         _mode: str
         _loads: tuple[Load, ...]

@@ -31,7 +31,7 @@ from planner.angles import wrap_angle
 from planner.fusion_kernel import agile_speed, nearest_gap
 
 if TYPE_CHECKING:
-    from planner.fusion import FusionConfig
+    from planner.fusion_types import FusionConfig
 
 __all__ = [
     "ESCAPE_CONE_RAD",

@@ -23,7 +23,7 @@ from planner.angles import wrap_angle
 from planner.fusion_kernel import first_blocking, nearest_gap
 
 if TYPE_CHECKING:
-    from planner.fusion import FusionCommand, FusionConfig, Mode
+    from planner.fusion_types import FusionCommand, FusionConfig, Mode
 
 __all__ = ["Watchdog"]
 
