@@ -77,7 +77,6 @@ from fleet.protocol import (
 )
 from fleet.protocol.vda5050 import ConnectionState, Error, Velocity
 from fleet.protocol.wire import site_timestamp
-from fleet.runtime.inbox import subscribe_wire
 from fleet.runtime.simwire import (
     AgentPath,
     SimDispatched,
@@ -89,7 +88,7 @@ from fleet.runtime.simwire import (
 )
 from fleet.runtime.tokens import TokenTracker
 from fleet.site import Site
-from fleet.transport import undeclare
+from fleet.transport import BadPayloadError, subscribe_json, undeclare
 
 __all__ = ["READY_MESSAGE", "AgentNode", "NodeConfig", "site_controller", "site_traffic",
            "warm_up"]
@@ -180,14 +179,14 @@ class AgentNode:
         """Serve until ``stop`` is set; say OFFLINE and withdraw the token on the way out."""
         with contextlib.ExitStack() as stack:
             enter = stack.enter_context
-            enter(subscribe_wire(self.session, self._key(Subtopic.ORDER), Order,
+            enter(subscribe_json(self.session, self._key(Subtopic.ORDER), Order,
                                  self._on_inbound, name=self.name, on_bad=self._on_bad))
-            enter(subscribe_wire(self.session, self._key(Subtopic.INSTANT_ACTIONS),
+            enter(subscribe_json(self.session, self._key(Subtopic.INSTANT_ACTIONS),
                                  InstantActions, self._on_inbound, name=self.name,
                                  on_bad=self._on_bad))
-            enter(subscribe_wire(self.session, agv_topic_pattern(Subtopic.VISUALIZATION),
+            enter(subscribe_json(self.session, agv_topic_pattern(Subtopic.VISUALIZATION),
                                  Visualization, self._on_peer, name=self.name))
-            enter(subscribe_wire(self.session, dispatched_key(self.site), SimDispatched,
+            enter(subscribe_json(self.session, dispatched_key(self.site), SimDispatched,
                                  self._on_dispatched, name=self.name))
             self._agents = enter(TokenTracker(self.session,
                                               agv_topic_pattern(Subtopic.CONNECTION),
@@ -241,11 +240,15 @@ class AgentNode:
             self._inbox.append((subtopic, message))
             self._cond.notify_all()
 
-    def _on_bad(self, key: str, exc: ProtocolError) -> None:
+    def _on_bad(self, key: str, exc: BadPayloadError) -> None:
         """A malformed order or instantActions: a validationError until a valid order."""
         topic = key.rsplit("/", 1)[-1]
+        # The protocol's own reason when its parser refused the payload; one refused before
+        # parsing (too large) is worded the same way, the topic being the message type.
+        cause = exc.__cause__
+        reason = cause if isinstance(cause, ProtocolError) else ProtocolError(topic, str(exc))
         error = agent_error(ErrorType.VALIDATION, f"a malformed {topic} message was dropped: "
-                            f"{str(exc)[:200]}", (("topic", topic),))
+                            f"{str(reason)[:200]}", (("topic", topic),))
         with self._cond:
             self._transport_errors[ErrorType.VALIDATION.value] = error
         self.ctl.state_event_pending = True

@@ -21,8 +21,8 @@ import zenoh
 
 from agents.observation import Sensed
 from agents.vehicle import LockstepTick, VehicleCommand, VehicleReading
-from fleet.runtime.inbox import WireSubscriber, subscribe_wire
 from fleet.runtime.simwire import SimCommand, SimObservation, command_key, obs_key
+from fleet.transport import JsonSubscriber, subscribe_json
 
 __all__ = ["SimVehicle"]
 
@@ -57,10 +57,10 @@ class SimVehicle:
         self._cond = threading.Condition()
         self._newest: SimObservation | None = None
         self._last_tick = -1
-        self._subscriber: WireSubscriber[SimObservation] | None = None
+        self._subscriber: JsonSubscriber[SimObservation] | None = None
 
     def __enter__(self) -> SimVehicle:
-        self._subscriber = subscribe_wire(self._session, self._obs_key, SimObservation,
+        self._subscriber = subscribe_json(self._session, self._obs_key, SimObservation,
                                           self._on_obs, name=self._name)
         return self
 

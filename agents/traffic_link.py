@@ -54,8 +54,8 @@ from fleet.protocol.traffic import (
     traffic_lease_key,
     traffic_waits_key,
 )
-from fleet.runtime.inbox import WireSubscriber, subscribe_wire
 from fleet.traffic_rules import Rank, rank_key
+from fleet.transport import JsonSubscriber, subscribe_json
 
 __all__ = [
     "IntentBoard",
@@ -325,10 +325,10 @@ class TrafficLink:
                                        timeout_s=cfg.query_timeout_s)
         self._intents: dict[str, Intent] = {}
         self._reported_yields = 0
-        self._sub: WireSubscriber[TrafficIntent] | None = None
+        self._sub: JsonSubscriber[TrafficIntent] | None = None
 
     def __enter__(self) -> Self:
-        self._sub = subscribe_wire(self.session, traffic_intent_pattern(self.site),
+        self._sub = subscribe_json(self.session, traffic_intent_pattern(self.site),
                                    TrafficIntent, self.board.update, name=self.name)
         return self
 

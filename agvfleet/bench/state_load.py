@@ -32,9 +32,8 @@ from fleet.protocol import (
 )
 from fleet.protocol.vda5050 import ActionState, ActionStatus, OperatingMode, State
 from fleet.protocol.wire import utc_now
-from fleet.runtime.inbox import subscribe_wire
 from fleet.runtime.process import node_session, stop_on_signals
-from fleet.transport import configure_process_logging
+from fleet.transport import configure_process_logging, subscribe_json
 
 __all__ = ["IdleFleet", "bench_serials", "main"]
 
@@ -121,7 +120,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     period = 1.0 / args.rate
     with stop_on_signals("load") as stop, node_session(connect=[args.connect],
                                                        config_file=None, name="load") as s:
-        subs = [subscribe_wire(s, agv_topic(MANUFACTURER, serial, Subtopic.ORDER), Order,
+        subs = [subscribe_json(s, agv_topic(MANUFACTURER, serial, Subtopic.ORDER), Order,
                                fleet.on_order, name="load") for serial in serials]
         # BLOCK, not DROP: the bench measures what arrives, so nothing may be shed on the way
         publishers = {serial: s.declare_publisher(

@@ -42,12 +42,10 @@ from agvfleet.bench.jsonout import add_json_argument, write_json
 from agvfleet.bench.state_load import bench_serials
 from agvfleet.launch import Launcher, free_endpoint
 from fleet.protocol import JobSubmit, JobSubmitReply, Order, jobs_submit_key
-from fleet.runtime.api import query_api
-from fleet.runtime.inbox import subscribe_wire
 from fleet.runtime.process import node_session
 from fleet.runtime.simwire import DispatcherReport, report_key
 from fleet.site import SITES_DIR, load_site
-from fleet.transport import undeclare
+from fleet.transport import query_json, subscribe_json, undeclare
 
 __all__ = ["add_arguments", "run"]
 
@@ -185,11 +183,12 @@ def _measure(args: argparse.Namespace, endpoint: str, pid: int) -> _Figures:
     orders = _Orders()
     submitted: dict[str, float] = {}
     with node_session(connect=[endpoint], config_file=None, name="bench") as session, \
-            subscribe_wire(session, "uagv/v2/*/*/order", Order, orders.on_order, name="bench"):
+            subscribe_json(session, "uagv/v2/*/*/order", Order, orders.on_order, name="bench"):
         floor = _query_floor(session)
         time.sleep(args.warmup)
         site = "bench-transport"
-        first: DispatcherReport = query_api(session, report_key(site), DispatcherReport)
+        first: DispatcherReport = query_json(session, report_key(site), DispatcherReport,
+                                              service="the dispatcher")
         cpu0, wall0 = _cpu_seconds(pid), time.perf_counter()
         k = 0
         while time.perf_counter() - wall0 < args.window:
@@ -198,14 +197,15 @@ def _measure(args: argparse.Namespace, endpoint: str, pid: int) -> _Figures:
                                             "client_id": f"bench-{k}",
                                             "load": {"mass_kg": 300.0}})
             t0 = time.perf_counter()
-            reply = query_api(session, jobs_submit_key(site), JobSubmitReply,
-                              payload=job.to_json(), timeout_s=5.0)
+            reply = query_json(session, jobs_submit_key(site), JobSubmitReply,
+                               request=job.to_json(), timeout_s=5.0, service="the dispatcher")
             if reply.job_id is not None:
                 submitted[reply.job_id] = t0
             k += 1
             time.sleep(max(args.jobs_every - (time.perf_counter() - t0), 0.0))
         cpu1, wall1 = _cpu_seconds(pid), time.perf_counter()
-        last: DispatcherReport = query_api(session, report_key(site), DispatcherReport)
+        last: DispatcherReport = query_json(session, report_key(site), DispatcherReport,
+                                             service="the dispatcher")
         time.sleep(0.5)  # the last orders on their way
     with orders.lock:
         latencies = [1000 * (orders.arrived[j] - t) for j, t in submitted.items()

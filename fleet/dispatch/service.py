@@ -76,9 +76,7 @@ from fleet.protocol import (
 from fleet.protocol.traffic import WaitReport
 from fleet.protocol.vda5050 import Connection, ConnectionState, Factsheet, State
 from fleet.protocol.wire import site_timestamp
-from fleet.runtime.api import serve_api
 from fleet.runtime.clock import SiteClock
-from fleet.runtime.inbox import subscribe_wire
 from fleet.runtime.simwire import (
     Delivery,
     DispatcherReport,
@@ -94,7 +92,7 @@ from fleet.runtime.simwire import (
 )
 from fleet.runtime.tokens import RouterLink, TokenTracker
 from fleet.site import AgvConfig, Site
-from fleet.transport import BadRequestError, undeclare
+from fleet.transport import BadRequestError, serve_bytes, subscribe_json, undeclare
 
 __all__ = ["READY_MESSAGE", "DispatcherService", "ServiceConfig", "build_dispatcher"]
 
@@ -194,25 +192,25 @@ class DispatcherService:
         site, man = self.config.site, self.config.manufacturer
         with contextlib.ExitStack() as stack:
             enter = stack.enter_context
-            enter(subscribe_wire(self.session, agv_topic_pattern(Subtopic.STATE), State,
+            enter(subscribe_json(self.session, agv_topic_pattern(Subtopic.STATE), State,
                                  lambda k, m: self._put("state", m), name=self.name))
-            enter(subscribe_wire(self.session, agv_topic_pattern(Subtopic.CONNECTION),
+            enter(subscribe_json(self.session, agv_topic_pattern(Subtopic.CONNECTION),
                                  Connection, lambda k, m: self._put("connection", m),
                                  name=self.name))
-            enter(subscribe_wire(self.session, agv_topic_pattern(Subtopic.FACTSHEET),
+            enter(subscribe_json(self.session, agv_topic_pattern(Subtopic.FACTSHEET),
                                  Factsheet, self._on_factsheet, name=self.name))
             if self.clock.kind == "sim":
-                enter(subscribe_wire(self.session, clock_key(site), SimClock,
+                enter(subscribe_json(self.session, clock_key(site), SimClock,
                                      lambda k, m: self._put("clock", m), name=self.name))
-                enter(subscribe_wire(self.session, stepped_pattern(site), SimStepped,
+                enter(subscribe_json(self.session, stepped_pattern(site), SimStepped,
                                      lambda k, m: self._put("stepped", m), name=self.name))
             self._tokens = enter(TokenTracker(
                 self.session, agv_topic_pattern(Subtopic.CONNECTION),
                 on_change=lambda key, alive: self._put("token", (key, alive))))
-            enter(serve_api(self.session, jobs_status_pattern(site), self._jobs_query,
-                            name=self.name))
-            enter(serve_api(self.session, report_key(site), self._report_query,
-                            name=self.name))
+            enter(serve_bytes(self.session, jobs_status_pattern(site), self._jobs_query,
+                              name=self.name))
+            enter(serve_bytes(self.session, report_key(site), self._report_query,
+                              name=self.name))
             if self.dispatcher.config.coordination:
                 enter(self.desk.serve_on(self.session, self._put))
             token = self.session.liveliness().declare_token(dispatcher_alive_key(site))

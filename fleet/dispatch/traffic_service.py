@@ -47,9 +47,8 @@ from fleet.protocol.traffic import (
     traffic_lease_pattern,
     traffic_waits_pattern,
 )
-from fleet.runtime.inbox import subscribe_wire
 from fleet.runtime.simwire import SimClock, SimStepped
-from fleet.transport import ErrorReply, encode, undeclare
+from fleet.transport import ErrorReply, encode, subscribe_json, undeclare
 
 __all__ = ["PendingLease", "TrafficDesk"]
 
@@ -116,7 +115,7 @@ class TrafficDesk:
 
         queryable = session.declare_queryable(traffic_lease_pattern(self.site), on_query)
         try:
-            with subscribe_wire(session, traffic_waits_pattern(self.site), WaitReport,
+            with subscribe_json(session, traffic_waits_pattern(self.site), WaitReport,
                                 on_report, name=self.name):
                 yield
         finally:

@@ -23,9 +23,14 @@ from agvfleet.launch import AGVFLEET
 from fleet.jobs import JobState
 from fleet.protocol import JobStatus, JobSubmit, JobSubmitReply, jobs_status_pattern
 from fleet.protocol import jobs_submit_key as submit_key
-from fleet.runtime.api import query_api
-from fleet.runtime.inbox import WireSubscriber, subscribe_wire
-from fleet.transport import make_config, open_session, wait_for_router
+from fleet.transport import (
+    JsonSubscriber,
+    make_config,
+    open_session,
+    query_json,
+    subscribe_json,
+    wait_for_router,
+)
 from tests.integration.procs import ManagedProcess, ProcessPool
 
 __all__ = ["SITE", "Fleet", "JobWatch", "agvfleet", "client", "start_fleet", "submit"]
@@ -103,8 +108,8 @@ def submit(session: zenoh.Session, pickup: str, dropoff: str, *, mass_kg: float 
     request = JobSubmit.model_validate({"pickup": pickup, "dropoff": dropoff,
                                         "client_id": client_id,
                                         "load": {"mass_kg": mass_kg, "type": "pallet"}})
-    reply = query_api(session, submit_key(site), JobSubmitReply, payload=request.to_json(),
-                      timeout_s=10.0)
+    reply = query_json(session, submit_key(site), JobSubmitReply, request=request.to_json(),
+                       timeout_s=10.0, service="the dispatcher")
     assert reply.job_id is not None, reply.error
     return reply.job_id
 
@@ -117,10 +122,10 @@ class JobWatch:
         self._site = site
         self._cond = threading.Condition()
         self.history: dict[str, list[JobStatus]] = {}
-        self._sub: WireSubscriber[JobStatus] | None = None
+        self._sub: JsonSubscriber[JobStatus] | None = None
 
     def __enter__(self) -> JobWatch:
-        self._sub = subscribe_wire(self._session, jobs_status_pattern(self._site), JobStatus,
+        self._sub = subscribe_json(self._session, jobs_status_pattern(self._site), JobStatus,
                                    self._on_job, name="test")
         return self
 

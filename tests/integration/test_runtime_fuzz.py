@@ -45,7 +45,6 @@ from fleet.protocol.traffic import (
     traffic_lease_key,
     traffic_waits_key,
 )
-from fleet.runtime.api import query_api
 from fleet.runtime.simwire import (
     SimClock,
     SimCommand,
@@ -59,7 +58,13 @@ from fleet.runtime.simwire import (
     report_key,
     stepped_key,
 )
-from fleet.transport import MAX_PAYLOAD_BYTES, RemoteError, WaitTimeoutError, wait_until
+from fleet.transport import (
+    MAX_PAYLOAD_BYTES,
+    RemoteError,
+    WaitTimeoutError,
+    query_json,
+    wait_until,
+)
 from tests import strategies as proto
 from tests.integration.fleet import SITE, JobWatch, client, start_fleet, submit
 from tests.integration.procs import ManagedProcess, ProcessPool
@@ -215,8 +220,9 @@ def test_bad_payloads_are_answered_or_dropped_and_change_nothing(
         assert taken.assigned_agv is not None
         carrier = fleet.agents[taken.assigned_agv]
         mark = len(carrier.log_text())
-        query_api(session, jobs_cancel_key(SITE), JobCancelReply,
-                  payload=JobCancel(job_id=job).to_json(), timeout_s=10.0)
+        query_json(session, jobs_cancel_key(SITE), JobCancelReply,
+                   request=JobCancel(job_id=job).to_json(), timeout_s=10.0,
+                   service="the dispatcher")
         jobs.wait(job, {"CANCELLED"}, timeout_s=10.0, procs=procs)
         # the cancellation's instant action has reached the agent
         carrier.wait_for_log(r"instant action cancelOrder", timeout_s=30.0, start=mark)
@@ -249,10 +255,11 @@ def test_bad_payloads_are_answered_or_dropped_and_change_nothing(
                     payload = target.template
             try:
                 if target.reply is None:
-                    query_api(session, key, JobStatusReply, payload=payload, timeout_s=10.0)
+                    query_json(session, key, JobStatusReply, request=payload, timeout_s=10.0,
+                               service="the dispatcher")
                     raise AssertionError(f"{key} took a bad request: {payload[:60]!r}")
-                reply: Any = query_api(session, key, target.reply, payload=payload,
-                                       timeout_s=10.0)
+                reply: Any = query_json(session, key, target.reply, request=payload,
+                                        timeout_s=10.0, service="the dispatcher")
             except RemoteError as exc:
                 answered.append(exc.message)
                 return
@@ -271,10 +278,10 @@ def test_bad_payloads_are_answered_or_dropped_and_change_nothing(
         # a lease query whose payload names another AGV than its key: an error reply; the
         # same query on its own AGV's key is served
         lease = traffic_lease_key(SITE, ME)
-        forged = query_api(session, lease, LeaseReply, payload=_lease_query(PEER).to_json(),
-                           timeout_s=10.0)
-        own = query_api(session, lease, LeaseReply, payload=_lease_query(ME).to_json(),
-                        timeout_s=10.0)
+        forged = query_json(session, lease, LeaseReply, request=_lease_query(PEER).to_json(),
+                            timeout_s=10.0, service="the dispatcher")
+        own = query_json(session, lease, LeaseReply, request=_lease_query(ME).to_json(),
+                         timeout_s=10.0, service="the dispatcher")
     print(f"bad payloads: {sent} sent, {logged} logged, {len(answered)} queries answered")
     assert sum(sent.values()) + len(answered) == EXAMPLES >= 500
     assert all(logged[n] >= sent[n] for n in receivers), (sent, logged)

@@ -12,9 +12,9 @@ from pathlib import Path
 
 from fleet.jobs import JobState
 from fleet.protocol import JobStatus
-from fleet.runtime.api import query_api
 from fleet.runtime.simwire import DispatcherReport, DispatcherReportRequest, report_key
 from fleet.site import load_site
+from fleet.transport import query_json
 from tests.integration.fleet import READY_S, JobWatch, agvfleet, client, submit
 from tests.integration.procs import ManagedProcess, ProcessPool
 
@@ -57,8 +57,9 @@ def test_face_to_face_in_a_one_lane_aisle_over_zenoh_in_real_time(
         for job in (west_east, east_west):
             done[job] = jobs.wait(job, {"DONE", "FAILED", "CANCELLED"}, timeout_s=DONE_S,
                                   procs=procs)
-        report = query_api(session, report_key(SITE), DispatcherReport,
-                           payload=DispatcherReportRequest(offset=0).to_json(), timeout_s=10.0)
+        report = query_json(session, report_key(SITE), DispatcherReport,
+                            request=DispatcherReportRequest(offset=0).to_json(), timeout_s=10.0,
+                            service="the dispatcher")
         states = {job: [s.value for s in jobs.states(job)] for job in done}
     assert {j: s.state.value for j, s in done.items()} == {west_east: "DONE", east_west: "DONE"}, \
         (states, procs.report())

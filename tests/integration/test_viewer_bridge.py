@@ -13,11 +13,10 @@ import zenoh
 
 from fleet.protocol import HeaderCounter, Subtopic, agv_position, agv_topic, build_visualization
 from fleet.protocol.vda5050 import Velocity
-from fleet.runtime.api import serve_api
 from fleet.runtime.simwire import SimClock, SimWorld, clock_key, kpis_key, world_key
 from fleet.site import Site, load_site
 from fleet.telemetry.frames import SiteView, TelemetryFrame
-from fleet.transport import undeclare, wait_until
+from fleet.transport import serve_bytes, undeclare, wait_until
 from fleet.viewer.bridge import BridgeConfig, FleetBridge
 from tests.integration.fleet import SITE, client
 from tests.integration.procs import ProcessPool
@@ -185,7 +184,7 @@ def test_auto_clock_takes_the_worlds_if_one_answers(
     def answer(key: str, payload: bytes, parameters: Mapping[str, str]) -> bytes:
         return SimClock(tick=0, t=0.0, next_t=0.1, dt=0.1, mode="lockstep").to_json()
 
-    queryable = serve_api(fleet, clock_key(SITE), answer, name="test world")
+    queryable = serve_bytes(fleet, clock_key(SITE), answer, name="test world")
     try:
         bridge = FleetBridge(viewer, site, BridgeConfig(probe_s=BOUND_S))
         stream = Stream(bridge)
