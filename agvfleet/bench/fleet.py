@@ -22,6 +22,8 @@ from dataclasses import asdict, dataclass
 from typing import TextIO
 
 from agvfleet.bench.jsonout import add_json_argument, write_json
+from fleet.site import load_site
+from sim.runner import FleetRunner, RunConfig
 
 __all__ = ["add_arguments", "run"]
 
@@ -56,9 +58,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _one(case: _Case) -> dict[str, object]:
-    from fleet.site import load_site
-    from sim.runner import FleetRunner, RunConfig
-
     site = load_site(case.site).with_demand_scale(case.demand)
     k = FleetRunner(site, RunConfig(agvs=case.agvs, hours=case.hours, seed=case.seed,
                                     coordination=case.coordination)).run().kpis

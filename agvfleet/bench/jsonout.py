@@ -24,6 +24,8 @@ import shlex
 from pathlib import Path
 from typing import Any
 
+from agvfleet.bench import load
+
 __all__ = ["add_json_argument", "command_line", "machine", "write_json"]
 
 _SKIP = {"help", "json"}
@@ -83,8 +85,6 @@ def _render(action: argparse.Action, value: Any) -> list[str]:
 
 def command_line(name: str, args: argparse.Namespace) -> str:
     """``agvfleet bench NAME`` with every option of ``args`` that differs from its default."""
-    from agvfleet.bench import load
-
     parser = argparse.ArgumentParser(add_help=False)
     load(name).add_arguments(parser)
     words = ["agvfleet", "bench", name]

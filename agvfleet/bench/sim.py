@@ -37,9 +37,12 @@ from typing import Any, TextIO
 import planner.dwa as dwa_module
 import planner.fusion as fusion_module
 from agents.controller import AgentController
+from agvfleet.bench.jsonout import add_json_argument, write_json
+from agvfleet.bench.sim_record import add_record_arguments, run_record
 from agvfleet.devtools.timers import CallTimer, patched
 from fleet.site import Site, load_site
 from fleet.telemetry.frames import TelemetryFrame
+from sim.runner import FleetRunner, RunConfig
 
 __all__ = ["DESCRIPTION", "GOAL_AGVS", "GOAL_RTF", "NAME", "PARTS", "SimCase",
            "add_arguments", "busy_demand", "format_header", "format_row", "format_table",
@@ -147,8 +150,6 @@ def measure(site: Site, *, agvs: int, minutes: float, warmup_minutes: float = 2.
     after the warm-up (whole minutes: the fleet leaves its parking spots and the first
     jobs arrive); ``demand_scale`` multiplies the site's job generators (None: the
     site's own plan)."""
-    from sim.runner import FleetRunner, RunConfig
-
     run_site = site if demand_scale is None else site.with_demand_scale(demand_scale)
     warm_s = 60.0 * round(warmup_minutes)
     runner = FleetRunner(run_site, RunConfig(agvs=agvs, hours=(warm_s + 60.0 * minutes)
@@ -284,17 +285,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="build a telemetry frame every N ticks (default 10: 1 per s)")
     parser.add_argument("--busy-only", action="store_true",
                         help="skip the runs at the site's own demand")
-    from agvfleet.bench.jsonout import add_json_argument
     add_json_argument(parser)
-    # The recording-cost section (issue 7) lives in its own module.
-    from agvfleet.bench.sim_record import add_record_arguments
+    # The recording-cost section lives in its own module.
     add_record_arguments(parser)
 
 
 def run(args: argparse.Namespace, out: TextIO = sys.stdout) -> int:
     """Run the benchmark from parsed options; exit status 0 (the goal is reported)."""
     if getattr(args, "record", False):
-        from agvfleet.bench.sim_record import run_record
         return run_record(args, out)
     if any(n < 1 for n in args.agvs):
         raise ValueError(f"--agvs must be >= 1, got {args.agvs}")
@@ -327,7 +325,6 @@ def run(args: argparse.Namespace, out: TextIO = sys.stdout) -> int:
         print(f"DWA per AGV step: {cases[0].dwa}", file=out)
     met = report_goal(cases, out)
     if args.json is not None:
-        from agvfleet.bench.jsonout import write_json
         write_json(args.json, NAME, args, {
             "site": site.name, "minutes": args.minutes, "warmup_minutes": round(args.warmup),
             "seed": args.seed, "goal_rtf": GOAL_RTF, "goal_agvs": GOAL_AGVS, "goal_met": met,

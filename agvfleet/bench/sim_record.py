@@ -29,6 +29,10 @@ from pathlib import Path
 from typing import TextIO
 
 from fleet.site import Site, load_site
+from fleet.telemetry.frames import TelemetryFrame
+from fleet.viewer.entities import recording_id_for
+from fleet.viewer.rerun_log import FleetRecorder
+from sim.runner import FleetRunner, RunConfig
 
 __all__ = ["GOAL_RATIO", "RecordCase", "RecordTiming", "add_record_arguments",
            "format_record_row", "measure_recording", "report_record_goal", "run_record",
@@ -87,11 +91,6 @@ def time_run(site: Site, *, agvs: int, minutes: float, warmup_minutes: float, se
              record_every: int | None, out_dir: Path) -> RecordTiming:
     """One run of ``warmup_minutes + minutes`` simulated minutes, timed after the warm-up;
     ``record_every``: record every N-th tick to ``out_dir`` (None: no recording)."""
-    from fleet.telemetry.frames import TelemetryFrame
-    from fleet.viewer.entities import recording_id_for
-    from fleet.viewer.rerun_log import FleetRecorder
-    from sim.runner import FleetRunner, RunConfig
-
     warm_s = 60.0 * round(warmup_minutes)
     runner = FleetRunner(site, RunConfig(agvs=agvs, hours=(warm_s + 60.0 * minutes) / 3600.0,
                                          seed=seed, frame_every=record_every or 1))

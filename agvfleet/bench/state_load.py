@@ -21,6 +21,7 @@ from collections.abc import Sequence
 
 import zenoh
 
+from fleet.kinds import StationKind
 from fleet.protocol import (
     SAFE,
     HeaderCounter,
@@ -33,6 +34,7 @@ from fleet.protocol import (
 from fleet.protocol.vda5050 import ActionState, ActionStatus, OperatingMode, State
 from fleet.protocol.wire import utc_now
 from fleet.runtime.process import node_session, stop_on_signals
+from fleet.site import load_site
 from fleet.transport import configure_process_logging, subscribe_json
 
 __all__ = ["IdleFleet", "bench_serials", "main"]
@@ -109,9 +111,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--rate", type=float, default=10.0, help="states per AGV per s")
     parser.add_argument("--duration", type=float, default=30.0, help="wall seconds")
     args = parser.parse_args(argv)
-    from fleet.kinds import StationKind
-    from fleet.site import load_site
-
     configure_process_logging("load")
     site = load_site(args.site)
     spots = [s.pose.xy() for s in site.stations_of(StationKind.PARKING)]
