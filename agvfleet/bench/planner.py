@@ -127,7 +127,7 @@ def ours_peer(grid: GridMap, queue: Queue = "radix") -> Peer:
 
     if queue == "binary":
         return Peer("agvfleet A* binary", solve, setup_s=setup,
-                    note="the same kernel over a binary heap (the issue's design), for scale")
+                    note="the same kernel over a binary heap, for scale")
     return Peer("agvfleet A*", solve, setup_s=setup,
                 note="numba kernel over a radix heap, strict corners, optimal; one workspace "
                      "for all queries")

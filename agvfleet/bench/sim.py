@@ -241,7 +241,7 @@ def format_table(cases: list[SimCase]) -> str:
 def report_goal(cases: list[SimCase], out: TextIO) -> bool:
     """Print the goal lines; whether the goal is met.
 
-    The goal (issue 4) is an 8-hour shift of the site in under 10 minutes: >= 60x at
+    The goal is an 8-hour shift of the site in under 10 minutes: >= 60x at
     20 AGVs at the site's own demand (its production plan, what ``agvfleet sim`` runs),
     judged on the RTF with telemetry frames built (the lower of the two). The busy-demand
     run (the plan x AGVs / 4, every AGV driving) is printed beside it as a stress figure,

@@ -1,6 +1,6 @@
 """``agvfleet bench sim --record``: what recording to Rerun costs the simulator's real-time factor.
 
-The goal (issue 7): recording may cost at most 30 % of the real-time factor at 20
+The goal: recording may cost at most 30 % of the real-time factor at 20
 AGVs, i.e. ``RTF with recording >= 0.7 x RTF without``. Each measurement runs the
 real :class:`~sim.runner.FleetRunner` at busy demand (the site's job generators x
 AGVs / 4, as the main table of ``agvfleet bench sim``) twice from the same seed:

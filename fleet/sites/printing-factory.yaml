@@ -318,7 +318,7 @@ production:
   - {name: shipping, kind: shipping, pickup: [FG1, FG2], dropoff: [DOCK1, DOCK2], rate_per_h: 15, priority: 5, deadline_slack_s: 1800, mass_kg: 600}
 demand_scale: 1.0
 
-# Traffic zones, for coordination (issue 5); the simulator does not use them.
+# Traffic zones, for coordination; the simulator does not use them.
 # The three lanes between the presses and the west lane are one-lane aisles
 # used in both directions: same_direction lets a convoy through and keeps
 # opposing traffic out. The ink corridor is a dead end: one AGV at a time.

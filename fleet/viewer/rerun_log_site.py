@@ -1,14 +1,14 @@
 """The static part of a fleet recording: map, stations, walkways, zones, styles, blueprint.
 
 Orientation: the map frame is right-handed with y up, while Rerun's 2D views
-always draw y down (view coordinates are ignored in 2D views, rerun issue
-#1387). So the ``world`` entity carries a static y-flip and everything below it
-is logged in plain map-frame metres. The occupancy image is stored with its
-rows reversed (image row 0 = the map's top row, ``y = height - 1``) and placed
-by a transform that maps pixel (u, v) to map point
-``origin + R(yaw) @ ((u, height - v) * resolution)``; together with the flip its
-net on-screen scale is positive, so the picture is upright and a cell's centre
-lands exactly where :meth:`planner.grid.GridMap.cell_to_world` puts it.
+always draw y down (they ignore view coordinates). So the ``world`` entity
+carries a static y-flip and everything below it is logged in plain map-frame
+metres. The occupancy image is stored with its rows reversed (image row 0 = the
+map's top row, ``y = height - 1``) and placed by a transform that maps pixel
+(u, v) to map point ``origin + R(yaw) @ ((u, height - v) * resolution)``;
+together with the flip its net on-screen scale is positive, so the picture is
+upright and a cell's centre lands exactly where
+:meth:`planner.grid.GridMap.cell_to_world` puts it.
 """
 
 from __future__ import annotations

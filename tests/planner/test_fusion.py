@@ -332,8 +332,8 @@ def test_an_agv_pushed_into_a_bay_beside_a_one_lane_aisle_drives_out_of_it(
     # bay where a walkway ends; an AGV of 0.5 m radius stands in the bay's mouth, pushed
     # there by people, facing up the aisle. Its plan's first target is the free cell beside
     # it, within 0.3 m; the straight way on up the aisle grazes the bay's corner. Aimed past
-    # that target, every forward arc of the DWA closed in on the corner, and the AGV stood
-    # still for the rest of an 8-hour shift (seed 1, 20 AGVs).
+    # that target, every forward arc of the DWA closes in on the corner and the AGV never
+    # moves again: it must take the target beside it and drive out of the bay.
     res = 0.25
     free = np.zeros((64, 40), bool)
     free[round(0.5 / res):round(15.5 / res), round(4.25 / res):round(6.0 / res)] = True
@@ -371,7 +371,7 @@ def test_a_close_target_is_kept_only_while_it_leads_on() -> None:
 
     # short of it (0.24 m), the next out of sight: kept, it leads on round the corner
     assert index_after(35.45, 39.15) == 1
-    # past it (0.18 m, by the corner; where the AGV dithered at 8 AGVs, seed 2): passed,
+    # past it (0.18 m, by the corner, where turning back to it makes the AGV dither): passed,
     # it lies behind the AGV on the way to the next
     assert index_after(35.53, 39.28) == 2
     # the next in sight: passed, as always
@@ -397,8 +397,9 @@ def test_an_agv_at_rest_right_at_its_margin_by_a_wall_drives_on(
         start: tuple[float, float, float], goal: tuple[float, float]) -> None:
     # The printing factory's own map; 0.552 m from the lane exit's corner, 0.55 m from the
     # wall, the guarded radius 0.55 m. With no arc allowed under the margin, every forward
-    # arc closed in on the corner (each starts along the heading) and the AGV at the lane's
-    # exit stood through four recoveries (8 AGVs, seed 4, and 10 AGVs, seed 1, at f2c7900).
+    # arc closes in on the corner (each starts along the heading) and the AGV at the lane's
+    # exit stands through recovery after recovery: it must turn away and drive on, dipping
+    # under its margin by no more than the fraction allowed.
     fp = _factory_planner(goal)
     config = fp.config
     pose, events, closest = _drive(fp, start, 30.0, gap=lambda p: fp._clearance(p[0], p[1]))
@@ -413,11 +414,11 @@ def test_an_agv_at_rest_right_at_its_margin_by_a_wall_drives_on(
 @pytest.mark.parametrize("bearing_deg", [0, 90, 270, 300])
 def test_a_person_at_rest_beside_the_agv_does_not_keep_it_inside_its_margin_by_a_wall(
         bearing_deg: int) -> None:
-    # 40 AGVs, seed 7, at c5389d8: agv02 came to rest in lane-P3-P4, 0.531 m from its west
-    # wall (inside the 0.55 m margin), two people standing 1.17 m away; backing out of the
-    # margin was vetoed while anyone stood within reach, moving or not, and it stood for
-    # good. Here the same: under the entrance's south-west corner of lane-P1-P2, where the
-    # AGV must back out (see the test above), with a person at rest 1.17 m away.
+    # An AGV at rest inside its 0.55 m margin from a wall, a person at rest 1.17 m away: a
+    # veto on backing out of the margin while anyone stands within reach, moving or not,
+    # holds it there for good, so a person at rest must not veto it. The place: under the
+    # entrance's south-west corner of lane-P1-P2, where the AGV must back out (see the test
+    # above), the person at four bearings.
     fp = _factory_planner((30.0, 25.25))
     start = (34.624, 23.623, -3.023)
     a = math.radians(bearing_deg)
@@ -442,11 +443,11 @@ def _pallet_outline(x0: float, y0: float, x1: float, y1: float) -> Obstacles:
 @pytest.mark.parametrize("heading", [-0.891, -0.5, 0.0, 0.3])
 def test_an_agv_at_rest_at_the_margin_of_a_pallet_backs_out_and_drives_on(
         heading: float) -> None:
-    # 40 AGVs, seed 7, at bc85b39: agv20, bound for FG1, came to rest 0.011 m outside the
-    # guarded radius of a pallet's corner, the walls more than a metre away; every arc
-    # towards its target closed in on the corner by a hair, standing kept the gap (the
-    # distance term is normalised over the candidates), and it stood 121 s. The scene as it
-    # was: the pallet's outline as sensed, the AGV's pose, its goal.
+    # An AGV bound for FG1 at rest 0.011 m outside the guarded radius of a pallet's corner,
+    # the walls more than a metre away: every arc towards its target closes in on the corner
+    # by a hair and standing keeps the gap (the distance term is normalised over the
+    # candidates), so it must back out and drive on. The pallet's outline is as the lidar
+    # senses it.
     fp = _factory_planner((58.0, 7.75))
     pallet = _pallet_outline(56.479, 11.106, 57.679, 11.906)
     rows = pallet.packed()
@@ -466,11 +467,11 @@ def test_an_agv_at_rest_at_the_margin_of_a_pallet_backs_out_and_drives_on(
 @pytest.mark.parametrize("heading", [0.48, 0.8, 1.713, 2.5])
 def test_an_agv_at_its_margin_from_a_person_at_rest_it_passes_abeam_drives_on(
         heading: float) -> None:
-    # 20 AGVs, seed 5, at bc85b39: agv07, bound for P3-delivery, stood 120 s at (51.46,
-    # 15.55), its path passing a person at rest (the pause spot at a walkway's end, one
-    # person after another) abeam, the AGV at its margin from them (0.15 m between the
-    # footprints), the person 0.006 rad ahead of square: the people cap, from the heading
-    # of the moment, held it still, and the target's bearing was no better.
+    # An AGV bound for P3-delivery at (51.46, 15.55), its path passing a person at rest
+    # abeam (the pause spot at a walkway's end, where people stop one after another), the
+    # AGV at its margin from them (0.15 m between the footprints), the person 0.006 rad
+    # ahead of square: a people cap taken from the heading of the moment holds it still,
+    # and the target's bearing is no better; it must drive on without closing in.
     fp = _factory_planner((50.0, 25.25))
     person_xy = (51.0, 16.5)
     person = Obstacles.from_points([person_xy], radii=0.4, agility=1.3)

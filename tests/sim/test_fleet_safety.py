@@ -1,4 +1,4 @@
-"""The bundled factory with 8 AGVs (issue 4 §6): no contact of any kind, every job done or in
+"""The bundled factory with 8 AGVs: no contact of any kind, every job done or in
 the backlog. One seed for a bounded time in the default run; seeds 1 to 5 for a full hour
 each with ``-m slow``."""
 

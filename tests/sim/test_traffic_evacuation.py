@@ -42,10 +42,10 @@ def test_an_evacuated_agv_keeps_to_its_refuge_for_evacuation_s(tmp_path: Path) -
 
 
 def test_no_refuge_is_chosen_where_people_stop(tmp_path: Path) -> None:
-    # 20 AGVs, seed 4, at c5389d8: an AGV stood four hours in a press operators' niche,
-    # where a walkway ends; people walking there stopped for it, and it found no way out
-    # past them. Here AGV a stands on a walkway's end and is sent to a refuge with nobody
-    # to keep clear of: without the rule the nearest refuge is where it stands.
+    # Where a walkway ends (a press operators' niche) is no refuge: people walking there
+    # stop for the AGV, and it finds no way out past them. Here AGV a stands on a walkway's
+    # end and is sent to a refuge with nobody to keep clear of: without the rule the
+    # nearest refuge is where it stands.
     c = 4.0
     site = sites._site(
         "operator-stand", (24.0, 8.0),

@@ -1,4 +1,4 @@
-"""Traffic scenarios of issue 5: each ends with every AGV at its goal and no collision.
+"""Traffic scenarios: each ends with every AGV at its goal and no collision.
 
 Real world, dispatcher, agents and traffic layer (sim.scenario), on the small
 sites of tests/sim/traffic_sites.py. Each scenario is bounded in simulated time.
@@ -76,7 +76,7 @@ def test_an_agv_bound_for_a_station_bay_waits_outside_until_the_one_in_it_has_le
     """``a`` stands at the end of a station's bay, idle (its order ended there) but unable
     to move for 30 s (paused: as an AGV dwelling for its drop is); ``b`` is sent to the very
     spot. ``a`` is idle and must clear the way, and ``b`` must not come into the bay
-    meanwhile: coming on, it wedged both in the bay (seed 4, 8 AGVs, the waste baler)."""
+    meanwhile: coming on, it wedges both in the bay."""
     site = sites.station_bay()
     runner = FleetRunner(site, RunConfig(agvs=2, hours=240.0 / 3600.0, seed=0))
     try:

@@ -108,8 +108,8 @@ def test_a_deadlock_that_forms_again_soon_is_the_same_and_the_next_agv_moves() -
 
 
 def test_an_agv_that_no_longer_asks_for_a_zone_keeps_nobody_out_of_it() -> None:
-    # 20 AGVs x 8 h, seed 1 (e18b2db): crossing-east free, six AGVs waiting for it for
-    # ten minutes behind a higher-ranked request nobody renewed
+    # a higher-ranked request that its AGV has given up must not keep the AGVs waiting for
+    # a free zone behind it
     desk = FleetTraffic([CROSSING])
     assert desk.serve("a", (), [("crossing", 0)], priority=0, waiting_since=None, at=0.0)
     # b (high priority) asks while a is in there, then turns elsewhere: asks for nothing
