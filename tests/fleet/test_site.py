@@ -218,7 +218,7 @@ def test_load_site_by_file_and_errors_for_unknown_names_and_bad_yaml(tmp_path: P
 
 
 # ----------------------------------------------------------- the bundled site
-def test_the_printing_factory_has_what_the_issue_asks_for() -> None:
+def test_the_printing_factory_has_every_station_kind_walkways_pallets_and_zones() -> None:
     site = load_site("printing-factory")
     assert "printing-factory" in bundled_sites()
     assert site.grid.size_m == (80.0, 50.0) and site.grid.resolution == 0.25
