@@ -27,8 +27,7 @@ from fleet.protocol import (
 )
 from fleet.protocol.jobs_api import ApiErrorCode
 from fleet.protocol.vda5050 import ActionStatus, State
-from fleet.runtime.api import query_api
-from fleet.runtime.inbox import subscribe_wire
+from fleet.transport import query_json, subscribe_json
 from tests.integration.fleet import READY_S, SITE, JobWatch, agvfleet, client, start_fleet, submit
 from tests.integration.procs import ManagedProcess, ProcessPool
 
@@ -45,7 +44,7 @@ class States:
     def __init__(self, session: zenoh.Session, serial: str) -> None:
         self._cond = threading.Condition()
         self.seen: list[State] = []
-        self._sub = subscribe_wire(session, agv_topic("agvfleet", serial, Subtopic.STATE),
+        self._sub = subscribe_json(session, agv_topic("agvfleet", serial, Subtopic.STATE),
                                    State, self._on_state, name="test")
 
     def _on_state(self, key: str, state: State) -> None:
@@ -203,8 +202,8 @@ def test_the_job_api_refuses_forged_names_and_impossible_times_and_hides_the_sto
             body: dict[str, Any] = {"pickup": "RS1", "dropoff": "P1-feed",
                                     "load": Load(mass_kg=100.0, type="pallet"), **fields}
             payload = JobSubmit.model_construct(**body).to_json()     # unchecked: as sent
-            return query_api(session, jobs_submit_key(SITE), JobSubmitReply,
-                             payload=payload, timeout_s=10.0)
+            return query_json(session, jobs_submit_key(SITE), JobSubmitReply,
+                              request=payload, timeout_s=10.0, service="the dispatcher")
 
         for bad in (f"RS1\n{forged}", "RS1\x00", "RS1\u202e1SR"):
             reply = ask(pickup=bad)
@@ -216,8 +215,8 @@ def test_the_job_api_refuses_forged_names_and_impossible_times_and_hides_the_sto
         assert late.error is not None and late.error.code is ApiErrorCode.INVALID_JOB
         assert "deadline" in late.error.message
         assert ask().job_id is not None
-        status = query_api(session, job_key(SITE, "job-424242"), JobStatusReply,
-                           timeout_s=10.0)
+        status = query_json(session, job_key(SITE, "job-424242"), JobStatusReply,
+                            timeout_s=10.0, service="the dispatcher")
     assert status.error is not None and status.error.code is ApiErrorCode.UNKNOWN_JOB
     assert str(tmp_path) not in status.error.message and "jobs.db" not in status.error.message
     text = dispatcher.log_text()
