@@ -67,9 +67,11 @@ class PeerBoard:
         return True
 
     def forget(self, serial: str) -> None:
-        """Drop an AGV (its token is gone)."""
+        """Drop an AGV (its token is gone), and wake whoever waits for it: the token tracker
+        has marked it gone, so a wait for it ends now rather than at its bound."""
         with self._cond:
             self._reports.pop(serial, None)
+            self._cond.notify_all()
 
     def wait_for(self, serials: Collection[str], *, t: float, timeout_s: float,
                  alive: Callable[[str], bool]) -> list[str]:

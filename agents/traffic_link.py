@@ -160,9 +160,11 @@ class IntentBoard:
             self._cond.notify_all()
 
     def forget(self, serial: str) -> None:
-        """Drop an AGV (its token is gone)."""
+        """Drop an AGV (its token is gone), and wake whoever waits for it: the token tracker
+        has marked it gone, so a wait for it ends now rather than at its bound."""
         with self._cond:
             self._latest.pop(serial, None)
+            self._cond.notify_all()
 
     def gather(self, roster: Sequence[str], me: Intent, *, tick: int, timeout_s: float,
                alive: Callable[[str], bool]) -> tuple[dict[str, Intent], list[str]]:
