@@ -64,7 +64,7 @@ from agents.instant import InstantActionHandling, InstantHandler, InstantOutcome
 from agents.known_map import KnownMap
 from agents.observation import ObservationLike, PeerLike, Peers
 from agents.obstacles import ObstacleMerger
-from agents.reporting import RECOVERING, StateReporting
+from agents.reporting import StateReporting
 from fleet.energy import EnergyModel
 from fleet.protocol import (
     Action,
@@ -94,6 +94,7 @@ from planner.angles import wrap_angle
 from planner.dwa import DwaConfig
 from planner.errors import PlannerError
 from planner.fusion import Decision, FusionConfig, FusionPlanner
+from planner.fusion_types import RECOVERING_MODES
 from planner.global_planner import plan_path
 from planner.grid import GridMap
 from planner.kinematics import limit_command
@@ -562,7 +563,7 @@ class AgentController(InstantActionHandling, StateReporting):
                 # block it for ever, so plan afresh with only what is sensed now
                 target.planner = None
                 self._no_path_since = t
-        elif decision.mode not in RECOVERING:
+        elif decision.mode not in RECOVERING_MODES:
             self._watch_progress(decision, t)
         return (cmd.v, cmd.w)
 
@@ -709,7 +710,7 @@ class AgentController(InstantActionHandling, StateReporting):
                 hint="the planner retries; cancel the order if the way stays blocked"))
         elif before == "no-path":
             self._clear_error(AgentErrorType.NO_ROUTE)
-        if mode in RECOVERING and before not in RECOVERING:
+        if mode in RECOVERING_MODES and before not in RECOVERING_MODES:
             self.stuck_events += 1
             self._set_error(agent_error(
                 AgentErrorType.NAVIGATION, f"stuck on the way to node {node!r}: "
@@ -720,7 +721,7 @@ class AgentController(InstantActionHandling, StateReporting):
                 AgentErrorType.NAVIGATION, f"gave up driving to node {node!r}: "
                 f"{decision.reason}", refs, level=ErrorLevel.FATAL,
                 hint="the AGV stands still; cancel the order and send a new one"))
-        elif before in RECOVERING and mode not in RECOVERING:
+        elif before in RECOVERING_MODES and mode not in RECOVERING_MODES:
             # recovered (tracking), or waiting for a way (no-path, reported on its own)
             self._clear_error(AgentErrorType.NAVIGATION)
 

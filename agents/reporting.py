@@ -36,6 +36,7 @@ from fleet.protocol import (
     site_timestamp,
 )
 from fleet.telemetry.frames import AgvView
+from planner.fusion_types import RECOVERING_MODES
 
 if TYPE_CHECKING:
     from agents.actions import ActionRunner
@@ -43,9 +44,8 @@ if TYPE_CHECKING:
     from fleet.energy import EnergyModel
     from planner.fusion_types import Decision
 
-__all__ = ["RECOVERING", "StateReporting"]
+__all__ = ["StateReporting"]
 
-RECOVERING = frozenset({"waiting", "rotating", "backing-off"})
 """The fusion planner's modes while it recovers from being stuck."""
 
 
@@ -179,7 +179,7 @@ class StateReporting:
             return "error"
         if self._hold is not None or self._paused:
             return "yielding"
-        if self._mode == "no-path" or self._mode in RECOVERING:
+        if self._mode == "no-path" or self._mode in RECOVERING_MODES:
             return "stuck"
         if self._runner.active:  # asked every period by a runner: look only when it can matter
             for action in self._runner.running():

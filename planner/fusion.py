@@ -89,7 +89,14 @@ from planner.fusion_kernel import (
     threatened,
     yielding_stand_speed,
 )
-from planner.fusion_types import Decision, FusionCommand, FusionConfig, Mode, sight_speed
+from planner.fusion_types import (
+    RECOVERING_MODES,
+    Decision,
+    FusionCommand,
+    FusionConfig,
+    Mode,
+    sight_speed,
+)
 from planner.fusion_watchdog import Watchdog
 from planner.global_planner import snap_to_free
 from planner.grid import GridMap
@@ -113,7 +120,6 @@ _NO_ROWS = np.zeros((0, 5))
 _NO_ROWS.setflags(write=False)
 _NO_OBSTACLES = Obstacles.none()
 
-_RECOVERING = ("waiting", "rotating", "backing-off")
 
 
 class FusionPlanner(Watchdog, Escapes):
@@ -257,7 +263,7 @@ class FusionPlanner(Watchdog, Escapes):
         self._check_path(x, y, rows, t, events)
         remaining = self._remaining(x, y)
 
-        if self._mode in _RECOVERING:
+        if self._mode in RECOVERING_MODES:
             return self._recover(here, vel, rows, t, remaining, events)
 
         goal = self.goal

@@ -19,10 +19,12 @@ import numpy.typing as npt
 from planner.dwa import DwaConfig, DwaInputError, DwaResult
 from planner.fusion_kernel import stand_speed, yielding_stand_speed
 
-__all__ = ["Decision", "FusionCommand", "FusionConfig", "Mode", "sight_speed"]
+__all__ = ["RECOVERING_MODES", "Decision", "FusionCommand", "FusionConfig", "Mode", "sight_speed"]
 
 Mode = Literal["tracking", "aligning", "arrived", "waiting", "rotating", "backing-off",
                "no-path", "failed"]
+RECOVERING_MODES: frozenset[Mode] = frozenset({"waiting", "rotating", "backing-off"})
+"""The modes in which the planner is recovering from being stuck (not tracking its path)."""
 
 
 @dataclass(frozen=True)
