@@ -64,7 +64,7 @@ def parse_job_spec(payload: Mapping[str, Any] | str | bytes) -> JobSpec:
 
 def check_submission(spec: JobSpec, *, now: float,
                      ahead_s: float = MAX_RELEASE_AHEAD_S) -> None:
-    """Raise ``invalid_job`` for a job submitted through the job API at site time ``now``
+    """Raise ``invalid_job`` for a job submitted at site time ``now``
     (s) whose ``client_id``, ``pickup`` or ``dropoff`` holds a character that would forge or
     disguise a log line (:func:`~fleet.protocol.jobs_api.unprintable`), whose
     ``release_time`` is more than ``ahead_s`` after now, or whose ``deadline`` has already

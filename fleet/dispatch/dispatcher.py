@@ -46,7 +46,7 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from datetime import datetime
 
-from fleet.dispatch.admission import check_job
+from fleet.dispatch.admission import check_job, check_submission
 from fleet.dispatch.chores import (
     care_for_charging,
     care_for_idle,
@@ -115,10 +115,15 @@ class Dispatcher:
 
     # ================================================================ job API
     def submit(self, spec: JobSpec, *, at: float) -> Submission:
-        """Check, store and queue a job; JobRejected (and nothing stored) if it cannot be done."""
+        """Check (:func:`~fleet.dispatch.admission.check_submission`, then
+        :func:`~fleet.dispatch.admission.check_job`), store and queue a job; JobRejected (and
+        nothing stored) if it cannot be done. A repeated ``client_id`` is answered with the
+        first submission, unchecked."""
         fs = self._fleet
         existing = spec.client_id and fs.store.find_client_id(spec.client_id)
         if not existing:
+            # a repeated submission is answered as it was, however late it comes
+            check_submission(spec, now=at)
             check_job(spec, station_cells=fs.cells, travel=fs.travel,
                       capacities_kg=[r.config.payload_kg for r in fs.agvs.values()],
                       chargers=[fs.cells[c.name] for c in fs.chargers],

@@ -49,7 +49,6 @@ from typing import Any, TypeVar
 
 import zenoh
 
-from fleet.dispatch.admission import check_submission
 from fleet.dispatch.assignment import Policy
 from fleet.dispatch.dispatcher import Dispatcher, DispatcherConfig, Outgoing
 from fleet.dispatch.store import JobStore
@@ -644,10 +643,6 @@ class DispatcherService:
         def work() -> JobSubmitReply:
             at = self.clock.submit_time()
             try:
-                # a repeated submission is answered as it was, however late it comes
-                if not (request.client_id
-                        and self.dispatcher.store.find_client_id(request.client_id)):
-                    check_submission(request, now=at)
                 submission = self.dispatcher.submit(request, at=at)
             except JobRejected as exc:
                 log.info("%s: rejected a job %r -> %r: %s", self.name, request.pickup,
