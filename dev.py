@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import shutil
 import subprocess
 import sys
 import venv
@@ -50,6 +51,36 @@ def ensure_venv(extras: str) -> None:
     stamp.write_text(digest)
 
 
+# Programs from the system's packages that the tests drive for real: the MQTT broker of a
+# site, and the headless browser (with its WebDriver) of the web console's tests.
+SYSTEM_PACKAGES = {"mosquitto": "mosquitto", "chromium": "chromium",
+                   "chromedriver": "chromium-driver"}
+
+
+def ensure_system_packages() -> None:
+    """Install the missing ones of SYSTEM_PACKAGES with apt-get where this is root on Debian.
+
+    Elsewhere it only says which are missing: the MQTT tests then use a broker written in
+    Python (amqtt), and the browser tests are skipped with that reason.
+    """
+    missing = [pkg for program, pkg in SYSTEM_PACKAGES.items() if shutil.which(program) is None]
+    if not missing:
+        return
+    apt = shutil.which("apt-get")
+    if apt is None or not hasattr(os, "geteuid") or os.geteuid() != 0:
+        print(f"dev.py: not installing {' '.join(missing)} (needs root and apt-get); "
+              "the tests that need them fall back or are skipped", file=sys.stderr)
+        return
+    print(f"dev.py: installing {' '.join(missing)} with apt-get", file=sys.stderr)
+    env = {**os.environ, "DEBIAN_FRONTEND": "noninteractive"}
+    subprocess.run([apt, "update", "-qq"], check=False, env=env, stdout=subprocess.DEVNULL)
+    done = subprocess.run([apt, "install", "-y", "-qq", "--no-install-recommends", *missing],
+                          check=False, env=env, stdout=subprocess.DEVNULL)
+    if done.returncode != 0:
+        print(f"dev.py: apt-get could not install {' '.join(missing)}; the tests that need "
+              "them fall back or are skipped", file=sys.stderr)
+
+
 def run(args: list[str]) -> int:
     """Run a command inside the venv, from the project root, and return its exit status."""
     return subprocess.run(args, cwd=ROOT, check=False).returncode
@@ -65,6 +96,7 @@ def main(argv: list[str]) -> int:
         return run([str(BIN / "agvfleet"), *MAIN_JOB, *rest])
     if command == "test":
         ensure_venv("dev")
+        ensure_system_packages()
         for step in (
             [str(BIN / "ruff"), "check", "."],
             [str(BIN / "mypy")],
