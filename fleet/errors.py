@@ -30,6 +30,7 @@ class RejectCode(StrEnum):
     CLIENT_ID_CONFLICT = "client_id_conflict"    # same client_id, different job contents
     UNKNOWN_JOB = "unknown_job"                  # status / cancel of an id never stored
     NOT_CANCELLABLE = "not_cancellable"          # the load is already on board, or job is over
+    NOT_IN_RECOVERY = "not_in_recovery"          # a recovery decision on a job not in RECOVERY
 
 
 class FleetError(Exception):

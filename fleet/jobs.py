@@ -198,7 +198,9 @@ class JobEvent:
 
     ``agv`` is the AGV the transition concerns (the new one for an assignment,
     the one that lost the job for an unassignment). ``seq`` is the store's
-    event number (0 before it is stored), increasing in commit order.
+    event number (0 before it is stored), increasing in commit order. ``actor``
+    is the person or system that decided the transition (an operator's name on a
+    recovery decision); None for the dispatcher's own steps.
     """
 
     job_id: str
@@ -208,6 +210,7 @@ class JobEvent:
     agv: str | None = None
     reason: str | None = None
     seq: int = 0
+    actor: str | None = None
 
 
 def is_legal(from_state: JobState, to_state: JobState) -> bool:
@@ -239,8 +242,10 @@ def _check(job: Job, to: JobState, at: float, agv: str | None, reason: str | Non
 
 
 def apply_transition(job: Job, to: JobState, *, at: float, agv: str | None = None,
-                     reason: str | None = None) -> tuple[Job, JobEvent]:
-    """The job after ``job.state -> to`` at time ``at`` (s), and the event recording it.
+                     reason: str | None = None,
+                     actor: str | None = None) -> tuple[Job, JobEvent]:
+    """The job after ``job.state -> to`` at time ``at`` (s), and the event recording it
+    (with ``actor``, who decided it, if given).
 
     ``agv`` is required for ASSIGNED (another AGV than the current one when
     reassigning), forbidden for QUEUED (which clears the assignment), and
@@ -274,7 +279,7 @@ def apply_transition(job: Job, to: JobState, *, at: float, agv: str | None = Non
         update["failure_reason"] = reason
     new = job.model_copy(update=update)
     event = JobEvent(job_id=job.id, from_state=job.state, to_state=to, at=at, agv=event_agv,
-                     reason=reason)
+                     reason=reason, actor=actor)
     return new, event
 
 

@@ -1,9 +1,11 @@
-"""``agvfleet job submit|status|cancel|list``: the job API of a running dispatcher, over zenoh.
+"""``agvfleet job submit|status|cancel|list|recover``: the job API of a running dispatcher,
+over zenoh.
 
     agvfleet job submit --pickup roll-store --dropoff press-1-feed --mass 900
     agvfleet job status j-000001
     agvfleet job cancel j-000001 --reason "press down"
     agvfleet job list --state QUEUED --state ASSIGNED --json
+    agvfleet job recover j-000001 delivered --by "Anna (shift lead)" --note "found on agv03"
 
 Each is one zenoh query to ``fleet/{site}/jobs/...``. A refusal prints the dispatcher's
 reason with its code (``unknown_station``, ``not_cancellable``...) and exits with status 1;
@@ -26,6 +28,8 @@ from fleet.protocol import (
     JobCancelReply,
     JobList,
     JobListReply,
+    JobRecover,
+    JobRecoverReply,
     JobStatus,
     JobStatusReply,
     JobSubmit,
@@ -34,6 +38,7 @@ from fleet.protocol import (
     job_key,
     jobs_cancel_key,
     jobs_list_key,
+    jobs_recover_key,
     jobs_submit_key,
 )
 from fleet.runtime.process import node_session
@@ -46,7 +51,7 @@ _TIMEOUT_S = 5.0
 
 
 def register(sub: Any) -> None:
-    """Add the ``job`` sub-command and its four actions."""
+    """Add the ``job`` sub-command and its actions."""
     p = sub.add_parser("job",
                        description="Talk to the site's dispatcher through its job API.")
     actions = p.add_subparsers(dest="action", metavar="ACTION", required=True)
@@ -79,6 +84,17 @@ def register(sub: Any) -> None:
     c.add_argument("job_id")
     c.add_argument("--reason", default=None)
     common(c)
+    r = actions.add_parser(
+        "recover", help="decide a job in RECOVERY: what was found of its load",
+        description="Close a job in RECOVERY (its AGV was lost with the load perhaps on "
+                    "board) as found: delivered -> DONE, returned (taken back by hand) -> "
+                    "CANCELLED, lost -> FAILED. The decision is stored with --by; the AGV "
+                    "that had the job takes jobs again only after it.")
+    r.add_argument("job_id")
+    r.add_argument("outcome", choices=["delivered", "returned", "lost"])
+    r.add_argument("--by", required=True, help="who decides (stored with the transition)")
+    r.add_argument("--note", default=None, help="what was found, where")
+    common(r)
     ls = actions.add_parser("list", help="list jobs, oldest first")
     ls.add_argument("--state", action="append", choices=[j.value for j in JobState],
                     help="only jobs in this state (repeatable)")
@@ -103,6 +119,10 @@ def _request(args: argparse.Namespace) -> tuple[str, bytes | None, type[Any]]:
         if args.action == "cancel":
             cancel = JobCancel(job_id=args.job_id, reason=args.reason)
             return jobs_cancel_key(site), cancel.to_json(), JobCancelReply
+        if args.action == "recover":
+            decision = JobRecover(job_id=args.job_id, outcome=args.outcome, by=args.by,
+                                  note=args.note)
+            return jobs_recover_key(site), decision.to_json(), JobRecoverReply
         listing = JobList(states=tuple(args.state) if args.state else None, agv=args.agv,
                           limit=args.limit)
         return jobs_list_key(site), listing.to_json(), JobListReply

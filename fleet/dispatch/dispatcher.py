@@ -57,6 +57,7 @@ from fleet.dispatch.config import DispatcherConfig
 from fleet.dispatch.fleet_state import FleetState, Outgoing, log
 from fleet.dispatch.fleet_view import AgvMode, AgvRecord
 from fleet.dispatch.following import bind_open_jobs, follow_state
+from fleet.dispatch.recovery import RecoveryOutcome, resolve_recovery
 from fleet.dispatch.refuges import break_deadlocks
 from fleet.dispatch.rounds import run_round
 from fleet.dispatch.sending import send_cancel, send_move
@@ -153,6 +154,12 @@ class Dispatcher:
                 send_cancel(fs, record, at)
         fs.event(at, "job_transition", f"{job_id} cancelled", job_id=job_id)
         return job
+
+    def resolve_recovery(self, job_id: str, outcome: RecoveryOutcome | str, *, actor: str,
+                         note: str = "", at: float) -> Job:
+        """An operator's decision on a job in RECOVERY (see :mod:`fleet.dispatch.recovery`):
+        DONE, CANCELLED or FAILED, recorded with ``actor``; its AGV may take jobs again."""
+        return resolve_recovery(self._fleet, job_id, outcome, actor=actor, note=note, at=at)
 
     def job(self, job_id: str) -> Job:
         """The stored job (UnknownJobError if there is none)."""

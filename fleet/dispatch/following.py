@@ -34,6 +34,7 @@ from __future__ import annotations
 from fleet.dispatch.fleet_state import FleetState
 from fleet.dispatch.fleet_view import AgvMode, AgvRecord, OrderKind, agent_is_free
 from fleet.dispatch.order_factory import job_order_id
+from fleet.dispatch.recovery import recovery_hold
 from fleet.dispatch.sending import send_cancel, send_pending
 from fleet.errors import UnknownJobError
 from fleet.jobs import ASSIGNABLE_STATES, LOAD_MAY_BE_ON_BOARD, Job, JobState
@@ -127,6 +128,16 @@ def resynchronise(fs: FleetState, record: AgvRecord, state: State, at: float) ->
         fs.event(at, "recovery", f"{record.id} runs order {state.order_id or '(none)'}, "
                  "not one of ours: cancelled", level="warn", agv_id=record.id)
         send_cancel(fs, record, at)
+    if not ours and record.order_kind is OrderKind.JOB and state.order_id != record.order_id:
+        # the job order the record last knew is not running any more (a restarted agent):
+        # the record must not go on naming it as the AGV's
+        record.order_id, record.order_kind, record.job_id = "", None, None
+    held = recovery_hold(fs, record.id)
+    if held is not None and not ours:
+        fs.event(at, "recovery", f"{record.id} is held: {held.id} is in RECOVERY "
+                 f"({held.failure_reason}); it gets no job until an operator decides "
+                 f"(agvfleet job recover {held.id} delivered|returned|lost --by NAME)",
+                 level="warn", agv_id=record.id, job_id=held.id)
     if record.mode is AgvMode.IDLE:
         record.idle_since = at
     fs.round_needed = True

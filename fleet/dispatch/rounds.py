@@ -29,6 +29,7 @@ from fleet.dispatch.assignment import (
 )
 from fleet.dispatch.fleet_state import FleetState
 from fleet.dispatch.fleet_view import AgvMode, AgvRecord
+from fleet.dispatch.recovery import recovery_hold
 from fleet.dispatch.sending import send_cancel, send_pending
 from fleet.jobs import Job, JobState
 
@@ -147,6 +148,8 @@ def snapshot(fs: FleetState, record: AgvRecord, now: float) -> AgvSnapshot | Non
     if record.mode in (AgvMode.IDLE, AgvMode.PARKING):
         if record.pending_job_id is None and fs.energy.needs_charge(record.energy_wh):
             return None
+        if recovery_hold(fs, record.id) is not None:
+            return None                 # its last load's fate is not known yet
         return AgvSnapshot(record.id, fs.cell(*record.pose[:2]), record.energy_wh, cap,
                            available_at=now)
     if record.mode is AgvMode.JOB and record.job_id is not None:

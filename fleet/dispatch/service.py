@@ -60,6 +60,8 @@ from fleet.protocol import (
     JobCancelReply,
     JobList,
     JobListReply,
+    JobRecover,
+    JobRecoverReply,
     JobStatus,
     JobStatusReply,
     JobSubmit,
@@ -631,6 +633,8 @@ class DispatcherService:
             return self._cancel(payload).to_json()
         if what == "list":
             return self._list(payload).to_json()
+        if what == "recover":
+            return self._recover(payload).to_json()
         return self._status(what).to_json()
 
     def _submit(self, payload: bytes) -> JobSubmitReply:
@@ -674,6 +678,31 @@ class DispatcherService:
                 return JobCancelReply(job_id=request.job_id, error=api_error(exc))
             self._flush()
             return JobCancelReply(job_id=job.id, job=JobStatus.from_job(job))
+
+        return self._call(work)
+
+    def _recover(self, payload: bytes) -> JobRecoverReply:
+        try:
+            request = JobRecover.from_json(payload)
+        except ProtocolError as exc:
+            log.warning("%s: refused a recovery decision: %s", self.name, _loggable(str(exc)))
+            return JobRecoverReply(job_id="?", error=api_error(exc))
+
+        def work() -> JobRecoverReply:
+            try:
+                job = self.dispatcher.resolve_recovery(
+                    request.job_id, request.outcome, actor=request.by, note=request.note or "",
+                    at=self.clock.now())
+            except (JobRejected, UnknownJobError) as exc:
+                log.info("%s: took no recovery decision on %r: %s", self.name, request.job_id,
+                         _loggable(str(exc)))
+                return JobRecoverReply(job_id=request.job_id, error=api_error(exc))
+            log.warning("%s: %s %s by %s", self.name, job.id, request.outcome,
+                        _loggable(request.by))
+            self._flush()
+            if self._free_running():
+                self._tick_now()                 # its AGV may take a job at once
+            return JobRecoverReply(job_id=job.id, job=JobStatus.from_job(job))
 
         return self._call(work)
 

@@ -103,7 +103,7 @@ __all__ = [
 ]
 
 APPLICATION_ID: Final = 0x41475646  # "AGVF"
-SCHEMA_VERSION: Final = 1
+SCHEMA_VERSION: Final = 2
 
 _SCHEMA: Final = """
 CREATE TABLE jobs (
@@ -125,7 +125,8 @@ CREATE TABLE events (
     to_state   TEXT NOT NULL,
     at         REAL NOT NULL,
     agv        TEXT,
-    reason     TEXT
+    reason     TEXT,
+    actor      TEXT                       -- who decided it (an operator), NULL for the dispatcher
 );
 CREATE INDEX events_by_job ON events(job_id, seq);
 """
@@ -312,6 +313,9 @@ class JobStore:
         if version > SCHEMA_VERSION:
             raise StoreError(self._path, f"schema version {version} is newer than this "
                              f"agvfleet supports ({SCHEMA_VERSION}); upgrade agvfleet")
+        if version == 1 and tables >= _TABLES:
+            self._upgrade_from_1()
+            app_id, version, tables = self._identity()
         if version != SCHEMA_VERSION or not tables >= _TABLES:
             raise StoreError(self._path, f"unknown schema version {version} "
                              f"(tables: {', '.join(sorted(tables)) or 'none'})")
@@ -348,6 +352,20 @@ class JobStore:
                         db.execute(statement)
                 db.execute(f"PRAGMA application_id={APPLICATION_ID}")
                 db.execute(f"PRAGMA user_version={SCHEMA_VERSION}")
+            db.execute("COMMIT")
+        except BaseException:
+            db.execute("ROLLBACK")
+            raise
+
+    def _upgrade_from_1(self) -> None:
+        """Schema 1 -> 2: events gain ``actor`` (NULL for every event before)."""
+        db = self._conn
+        db.execute("BEGIN IMMEDIATE")
+        try:
+            # another process may have upgraded it between our look and our lock
+            if int(db.execute("PRAGMA user_version").fetchone()[0]) == 1:
+                db.execute("ALTER TABLE events ADD COLUMN actor TEXT")
+                db.execute("PRAGMA user_version=2")
             db.execute("COMMIT")
         except BaseException:
             db.execute("ROLLBACK")
@@ -416,14 +434,14 @@ class JobStore:
     @staticmethod
     def _insert_event(db: sqlite3.Connection, event: JobEvent) -> JobEvent:
         cursor = db.execute(
-            "INSERT INTO events (job_id, from_state, to_state, at, agv, reason) "
-            "VALUES (?, ?, ?, ?, ?, ?)",
+            "INSERT INTO events (job_id, from_state, to_state, at, agv, reason, actor) "
+            "VALUES (?, ?, ?, ?, ?, ?, ?)",
             (event.job_id, None if event.from_state is None else event.from_state.value,
-             event.to_state.value, event.at, event.agv, event.reason))
+             event.to_state.value, event.at, event.agv, event.reason, event.actor))
         seq = cursor.lastrowid
         assert seq is not None
         return JobEvent(event.job_id, event.from_state, event.to_state, event.at, event.agv,
-                        event.reason, seq)
+                        event.reason, seq, event.actor)
 
     @staticmethod
     def _save(db: sqlite3.Connection, job: Job) -> None:
@@ -463,8 +481,9 @@ class JobStore:
         return Submission(job, duplicate=False)
 
     def transition(self, job_id: str, to: JobState, *, at: float, agv: str | None = None,
-                   reason: str | None = None) -> Job:
-        """Move a job to ``to`` at ``at`` (s) and return it, after the commit.
+                   reason: str | None = None, actor: str | None = None) -> Job:
+        """Move a job to ``to`` at ``at`` (s) and return it, after the commit; ``actor``
+        (who decided it) is recorded with the event.
 
         The rules are :func:`fleet.jobs.apply_transition`'s, checked against
         the stored state (never the caller's copy). Raises
@@ -473,7 +492,7 @@ class JobStore:
         """
         with self._write() as db:
             job, event = apply_transition(self._load(db, job_id), JobState(to), at=at, agv=agv,
-                                          reason=reason)
+                                          reason=reason, actor=actor)
             self._save(db, job)
             self._insert_event(db, event)
         return job
@@ -577,7 +596,7 @@ class JobStore:
         return self._events("seq > ? AND job_id = ?", (after_seq, job_id))
 
     def _events(self, where: str, args: tuple[object, ...]) -> list[JobEvent]:
-        sql = ("SELECT seq, job_id, from_state, to_state, at, agv, reason FROM events "
+        sql = ("SELECT seq, job_id, from_state, to_state, at, agv, reason, actor FROM events "
                f"WHERE {where} ORDER BY seq")
         with self._lock:
             try:
@@ -586,8 +605,9 @@ class JobStore:
                 raise StoreError(self._path, f"read failed: {exc}") from exc
         try:
             return [JobEvent(job_id=j, from_state=None if f is None else JobState(f),
-                             to_state=JobState(t), at=float(a), agv=g, reason=r, seq=int(q))
-                    for q, j, f, t, a, g, r in rows]
+                             to_state=JobState(t), at=float(a), agv=g, reason=r, seq=int(q),
+                             actor=w)
+                    for q, j, f, t, a, g, r, w in rows]
         except ValueError as exc:
             raise StoreError(self._path, f"an event row is unreadable: {exc}") from exc
 

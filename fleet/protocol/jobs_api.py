@@ -39,7 +39,7 @@ from __future__ import annotations
 
 import unicodedata
 from enum import StrEnum
-from typing import Annotated, Self
+from typing import Annotated, Literal, Self
 
 from pydantic import Field, model_validator
 
@@ -56,6 +56,8 @@ __all__ = [
     "JobCancelReply",
     "JobList",
     "JobListReply",
+    "JobRecover",
+    "JobRecoverReply",
     "JobStatus",
     "JobStatusReply",
     "JobSubmit",
@@ -73,7 +75,7 @@ MAX_LIST_LIMIT = 1000
 
 
 class ApiErrorCode(StrEnum):
-    """Why a request failed. The first seven are :class:`fleet.errors.RejectCode`'s values."""
+    """Why a request failed. The first eight are :class:`fleet.errors.RejectCode`'s values."""
 
     INVALID_JOB = "invalid_job"                  # the dispatcher refuses the job's contents
     UNKNOWN_STATION = "unknown_station"          # a station the site does not have
@@ -82,6 +84,7 @@ class ApiErrorCode(StrEnum):
     CLIENT_ID_CONFLICT = "client_id_conflict"    # same client_id, different contents
     UNKNOWN_JOB = "unknown_job"                  # no job with that id
     NOT_CANCELLABLE = "not_cancellable"          # load on board, or the job is over
+    NOT_IN_RECOVERY = "not_in_recovery"          # a recovery decision on another state
     INVALID_MESSAGE = "invalid_message"          # the request is not a valid message
     ILLEGAL_TRANSITION = "illegal_transition"    # the lifecycle does not allow it
     INTERNAL_ERROR = "internal_error"            # the dispatcher failed; retry later
@@ -214,6 +217,38 @@ class JobCancelReply(_JobReply):
     """The job after the cancellation, or why it was not cancelled."""
 
     message_type = "JobCancelReply"
+
+    job_id: str
+
+
+# -- recovery decisions ---------------------------------------------------------------------
+
+
+class JobRecover(ApiModel):
+    """An operator's decision on job ``job_id`` in RECOVERY: ``outcome`` is what was found
+    (``delivered``: DONE, ``returned``: taken back by hand, CANCELLED; ``lost``: FAILED),
+    ``by`` who decided (recorded with the transition), ``note`` what they saw."""
+
+    message_type = "JobRecover"
+
+    job_id: Annotated[str, Field(min_length=1, max_length=128)]
+    outcome: Literal["delivered", "returned", "lost"]
+    by: Annotated[str, Field(min_length=1, max_length=64)]
+    note: Annotated[str, Field(max_length=500)] | None = None
+
+    @model_validator(mode="after")
+    def _printable(self) -> Self:
+        for name, text in (("by", self.by), ("note", self.note or "")):
+            bad = unprintable(text)
+            if bad is not None:
+                raise ValueError(f"{name} holds the control or format character {bad}")
+        return self
+
+
+class JobRecoverReply(_JobReply):
+    """The job after the decision, or why none was taken."""
+
+    message_type = "JobRecoverReply"
 
     job_id: str
 

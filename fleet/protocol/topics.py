@@ -5,12 +5,13 @@ manufacturer/serialNumber/topic``) and the fleet's own keys::
 
     uagv/v2/{manufacturer}/{serialNumber}/{order|instantActions|state|visualization|connection|factsheet}
     fleet/{site}/jobs/submit | fleet/{site}/jobs/{jobId} | fleet/{site}/jobs/cancel
-    fleet/{site}/jobs/list   | fleet/{site}/dispatcher/alive | fleet/{site}/sim/**
+    fleet/{site}/jobs/list   | fleet/{site}/jobs/recover | fleet/{site}/dispatcher/alive
+    fleet/{site}/sim/**
 
 Every identifier put into a key is checked by :func:`~fleet.protocol.wire.check_identifier`
 (VDA 5050's ID characters, no '/', '*', '$', '#', '?'), so a serial number can never
 widen a subscription or reach another AGV's topic. Job ids share one level with the
-words ``submit``, ``cancel`` and ``list``, so those three can never be job ids.
+words ``submit``, ``cancel``, ``list`` and ``recover``, so those can never be job ids.
 
 Example: ``agv_topic("acme", "agv-07", Subtopic.STATE)`` is ``"uagv/v2/acme/agv-07/state"``.
 """
@@ -35,6 +36,7 @@ __all__ = [
     "job_key",
     "jobs_cancel_key",
     "jobs_list_key",
+    "jobs_recover_key",
     "jobs_status_pattern",
     "jobs_submit_key",
     "parse_agv_topic",
@@ -44,7 +46,7 @@ __all__ = [
 
 INTERFACE_NAME = "uagv"
 MAJOR_VERSION = "v2"
-RESERVED_JOB_WORDS = frozenset({"submit", "cancel", "list"})
+RESERVED_JOB_WORDS = frozenset({"submit", "cancel", "list", "recover"})
 
 
 class Subtopic(StrEnum):
@@ -123,6 +125,12 @@ def jobs_submit_key(site: str) -> str:
 def jobs_cancel_key(site: str) -> str:
     """Queryable: a JobCancel in, a JobCancelReply out."""
     return f"{_site(site)}/jobs/cancel"
+
+
+def jobs_recover_key(site: str) -> str:
+    """Queryable: a JobRecover (an operator's decision on a RECOVERY job) in, a
+    JobRecoverReply out."""
+    return f"{_site(site)}/jobs/recover"
 
 
 def jobs_list_key(site: str) -> str:
