@@ -17,6 +17,7 @@ import pydantic
 import pytest
 import zenoh
 
+from fleet.site import load_site
 from fleet.transport import (
     AuthenticationError,
     ConnectError,
@@ -46,18 +47,18 @@ PROMPT_S = 5.0
 # The roster the access control of deploy/router.json5 is written for.
 SITE, MANUFACTURER = "printing-factory", "agvfleet"
 EXAMPLE_ROSTER = SiteRoster(
-    site=SITE, manufacturer=MANUFACTURER, agents=("agv-1", "agv-2"), identities="both"
+    site=SITE, manufacturer=MANUFACTURER, agents=("agv01", "agv02"), identities="both"
 )
 PASSWORDS = {
-    "agv-1": "pw-agv-1",
-    "agv-2": "pw-agv-2",
+    "agv01": "pw-agv01",
+    "agv02": "pw-agv02",
     "dispatcher": "pw-dispatcher",
     "operator": "pw:with:colons",
     "viewer": "pw-viewer",
 }
 CLIENT_FILE = {
-    "agv-1": "agent.json5",
-    "agv-2": "agent.json5",
+    "agv01": "agent.json5",
+    "agv02": "agent.json5",
     "dispatcher": "dispatcher.json5",
     "operator": "operator.json5",
     "viewer": "operator.json5",
@@ -88,7 +89,7 @@ def other_ca(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A second, unrelated development CA."""
     out = tmp_path_factory.mktemp("other-tls")
     subprocess.run(
-        ["bash", str(DEPLOY / "tls" / "make-dev-ca.sh"), str(out), "agv-1"],
+        ["bash", str(DEPLOY / "tls" / "make-dev-ca.sh"), str(out), "agv01"],
         check=True, capture_output=True, timeout=60,
     )
     return out
@@ -155,23 +156,23 @@ def test_deploy_files_load_and_the_router_acl_matches_the_generator() -> None:
 
 
 def test_the_right_password_connects_over_tls(site: Site) -> None:
-    with site.session("agv-1") as session:
+    with site.session("agv01") as session:
         wait_for_router(session, timeout_s=PROMPT_S)
 
 
 def test_a_wrong_password_is_refused_and_the_error_says_so(site: Site) -> None:
     with pytest.raises(AuthenticationError) as caught, open_session(
-        site.config("agv-1", "not-the-password"), name="agent"
+        site.config("agv01", "not-the-password"), name="agent"
     ):
         pass
     message = str(caught.value)
     assert "authentication failed" in message
-    assert "'agv-1'" in message and "check the user name and password" in message
+    assert "'agv01'" in message and "check the user name and password" in message
     assert site.endpoint in message
 
 
 def test_no_credentials_are_refused(site: Site) -> None:
-    config = site.config("agv-1")
+    config = site.config("agv01")
     config.insert_json5("transport/auth/usrpwd/user", "null")
     config.insert_json5("transport/auth/usrpwd/password", "null")
     with pytest.raises(ConnectError, match="may require a user and password"), open_session(
@@ -194,7 +195,7 @@ def test_no_router_is_reported_as_such(dev_ca: Path) -> None:
 
 def test_a_wrong_ca_fails_the_tls_handshake(site: Site, other_ca: Path) -> None:
     config = site.config(
-        "agv-1", **{"transport/link/tls/root_ca_certificate": str(other_ca / "ca.pem")}
+        "agv01", **{"transport/link/tls/root_ca_certificate": str(other_ca / "ca.pem")}
     )
     with (
         pytest.raises(TlsHandshakeError, match=r"TLS handshake .* failed: unable to get local"),
@@ -225,36 +226,36 @@ def test_an_agent_publishes_only_its_own_topics(site: Site) -> None:
     inbox = Inbox()
     with (
         site.session("dispatcher") as dispatcher,
-        site.session("agv-1") as agent,
+        site.session("agv01") as agent,
         subscribe_json(dispatcher, "uagv/v2/*/*/*", Msg, inbox, name="dispatcher"),
     ):
-        wait_for_subscriber(agent, topic("agv-1", "state"), timeout_s=PROMPT_S)
+        wait_for_subscriber(agent, topic("agv01", "state"), timeout_s=PROMPT_S)
         # Sent first on the same link: had the router let them through, they would arrive
         # before the agent's own state.
-        for key in (topic("agv-2", "order"), topic("agv-1", "order"), topic("agv-2", "state"),
-                    topic("agv-1", "instantActions")):
+        for key in (topic("agv02", "order"), topic("agv01", "order"), topic("agv02", "state"),
+                    topic("agv01", "instantActions")):
             publish_json(agent, key, Msg(text="forged"))
-        publish_json(agent, topic("agv-1", "state"), Msg(text="mine"))
-        assert inbox.wait_for(topic("agv-1", "state")) == [topic("agv-1", "state")]
+        publish_json(agent, topic("agv01", "state"), Msg(text="mine"))
+        assert inbox.wait_for(topic("agv01", "state")) == [topic("agv01", "state")]
 
 
 def test_only_the_dispatcher_orders_and_each_agent_gets_only_its_own(site: Site) -> None:
     own, spy, other = Inbox(), Inbox(), Inbox()
     with (
         site.session("dispatcher") as dispatcher,
-        site.session("agv-1") as agv1,
-        site.session("agv-2") as agv2,
-        subscribe_json(agv1, topic("agv-1", "order"), Msg, own, name="agv-1"),
-        subscribe_json(agv1, topic("agv-2", "order"), Msg, spy, name="agv-1"),
-        subscribe_json(agv2, topic("agv-2", "order"), Msg, other, name="agv-2"),
+        site.session("agv01") as agv1,
+        site.session("agv02") as agv2,
+        subscribe_json(agv1, topic("agv01", "order"), Msg, own, name="agv01"),
+        subscribe_json(agv1, topic("agv02", "order"), Msg, spy, name="agv01"),
+        subscribe_json(agv2, topic("agv02", "order"), Msg, other, name="agv02"),
     ):
-        wait_for_subscriber(dispatcher, topic("agv-1", "order"), timeout_s=PROMPT_S)
-        wait_for_subscriber(dispatcher, topic("agv-2", "order"), timeout_s=PROMPT_S)
-        publish_json(dispatcher, topic("agv-2", "order"), Msg(text="for agv-2"))
-        publish_json(dispatcher, topic("agv-1", "order"), Msg(text="for agv-1"))
-        assert other.wait_for(topic("agv-2", "order")) == [topic("agv-2", "order")]
-        assert own.wait_for(topic("agv-1", "order")) == [topic("agv-1", "order")]
-        # agv-2's order went out before agv-1's, on the same links: agv-1 never got it.
+        wait_for_subscriber(dispatcher, topic("agv01", "order"), timeout_s=PROMPT_S)
+        wait_for_subscriber(dispatcher, topic("agv02", "order"), timeout_s=PROMPT_S)
+        publish_json(dispatcher, topic("agv02", "order"), Msg(text="for agv02"))
+        publish_json(dispatcher, topic("agv01", "order"), Msg(text="for agv01"))
+        assert other.wait_for(topic("agv02", "order")) == [topic("agv02", "order")]
+        assert own.wait_for(topic("agv01", "order")) == [topic("agv01", "order")]
+        # agv02's order went out before agv01's, on the same links: agv01 never got it.
         assert spy.keys == []
 
 
@@ -273,22 +274,22 @@ def test_only_operators_use_the_job_api(site: Site) -> None:
             wait_for_queryable(operator, submit, timeout_s=PROMPT_S)
             reply = query_json(operator, submit, Msg, request=Msg(text="job"), timeout_s=PROMPT_S)
             assert reply == Msg(text="accepted job")
-        for name in ("agv-1", "viewer"):
+        for name in ("agv01", "viewer"):
             with site.session(name) as other, pytest.raises(NoReplyError):
                 query_json(other, submit, Msg, request=Msg(text="job"), timeout_s=1.0)
 
 
 def test_agents_hold_only_their_own_connection_token(site: Site) -> None:
     seen = Inbox()
-    with site.session("dispatcher") as dispatcher, site.session("agv-1") as agent:
+    with site.session("dispatcher") as dispatcher, site.session("agv01") as agent:
         dispatcher.liveliness().declare_subscriber(
             "uagv/v2/*/*/connection",
             lambda sample: seen(str(sample.key_expr), Msg(text="")),
             history=True,
         )
-        forged = agent.liveliness().declare_token(topic("agv-2", "connection"))
-        mine = agent.liveliness().declare_token(topic("agv-1", "connection"))
-        assert seen.wait_for(topic("agv-1", "connection")) == [topic("agv-1", "connection")]
+        forged = agent.liveliness().declare_token(topic("agv02", "connection"))
+        mine = agent.liveliness().declare_token(topic("agv01", "connection"))
+        assert seen.wait_for(topic("agv01", "connection")) == [topic("agv01", "connection")]
         undeclare(forged)
         undeclare(mine)
 
@@ -298,7 +299,7 @@ def test_mutual_tls_identifies_agents_by_certificate(
 ) -> None:
     endpoint = f"tls/127.0.0.1:{free_port()}"
     roster = SiteRoster(
-        site=SITE, manufacturer=MANUFACTURER, agents=("agv-1", "agv-2"),
+        site=SITE, manufacturer=MANUFACTURER, agents=("agv01", "agv02"),
         identities="cert_common_names",
     )
     router = make_config(
@@ -323,38 +324,38 @@ def test_mutual_tls_identifies_agents_by_certificate(
     inbox = Inbox()
     with (
         open_session(client("dispatcher")) as dispatcher,
-        open_session(client("agv-1")) as agent,
+        open_session(client("agv01")) as agent,
         subscribe_json(dispatcher, "uagv/v2/*/*/*", Msg, inbox, name="dispatcher"),
     ):
-        wait_for_subscriber(agent, topic("agv-1", "state"), timeout_s=PROMPT_S)
-        publish_json(agent, topic("agv-2", "order"), Msg(text="forged"))
-        publish_json(agent, topic("agv-1", "state"), Msg(text="mine"))
-        assert inbox.wait_for(topic("agv-1", "state")) == [topic("agv-1", "state")]
+        wait_for_subscriber(agent, topic("agv01", "state"), timeout_s=PROMPT_S)
+        publish_json(agent, topic("agv02", "order"), Msg(text="forged"))
+        publish_json(agent, topic("agv01", "state"), Msg(text="mine"))
+        assert inbox.wait_for(topic("agv01", "state")) == [topic("agv01", "state")]
 
 
 def test_an_agent_shares_only_its_own_intent_and_sees_the_others(site: Site) -> None:
-    """Traffic coordination under the access control: an intent agv-1 forges for agv-2
-    reaches nobody, its own does, and it reads agv-2's."""
+    """Traffic coordination under the access control: an intent agv01 forges for agv02
+    reaches nobody, its own does, and it reads agv02's."""
     def intent(serial: str) -> str:
         return f"fleet/{SITE}/traffic/{serial}/intent"
 
     pattern = f"fleet/{SITE}/traffic/*/intent"
     at_agv1, at_agv2 = Inbox(), Inbox()
     with (
-        site.session("agv-1") as agv1,
-        site.session("agv-2") as agv2,
-        subscribe_json(agv1, pattern, Msg, at_agv1, name="agv-1"),
-        subscribe_json(agv2, pattern, Msg, at_agv2, name="agv-2"),
+        site.session("agv01") as agv1,
+        site.session("agv02") as agv2,
+        subscribe_json(agv1, pattern, Msg, at_agv1, name="agv01"),
+        subscribe_json(agv2, pattern, Msg, at_agv2, name="agv02"),
     ):
         # remote: each session's own subscriber matches its key at once
-        wait_for_subscriber(agv1, intent("agv-1"), timeout_s=PROMPT_S, remote=True)
-        wait_for_subscriber(agv2, intent("agv-2"), timeout_s=PROMPT_S, remote=True)
+        wait_for_subscriber(agv1, intent("agv01"), timeout_s=PROMPT_S, remote=True)
+        wait_for_subscriber(agv2, intent("agv02"), timeout_s=PROMPT_S, remote=True)
         # the forgery first, on the same link as the real one that follows
-        publish_json(agv1, intent("agv-2"), Msg(text="forged"))
-        publish_json(agv1, intent("agv-1"), Msg(text="mine"))
-        assert at_agv2.wait_for(intent("agv-1")) == [intent("agv-1")]
-        publish_json(agv2, intent("agv-2"), Msg(text="agv-2's own"))
-        assert intent("agv-2") in at_agv1.wait_for(intent("agv-2"))
+        publish_json(agv1, intent("agv02"), Msg(text="forged"))
+        publish_json(agv1, intent("agv01"), Msg(text="mine"))
+        assert at_agv2.wait_for(intent("agv01")) == [intent("agv01")]
+        publish_json(agv2, intent("agv02"), Msg(text="agv02's own"))
+        assert intent("agv02") in at_agv1.wait_for(intent("agv02"))
 
 
 def test_an_agent_asks_only_for_its_own_leases(site: Site) -> None:
@@ -366,12 +367,22 @@ def test_an_agent_asks_only_for_its_own_leases(site: Site) -> None:
     with (
         site.session("dispatcher") as dispatcher,
         serve_json(dispatcher, lease, Msg, answer, name="dispatcher"),
-        site.session("agv-1") as agent,
+        site.session("agv01") as agent,
     ):
-        own = f"fleet/{SITE}/traffic/agv-1/lease"
+        own = f"fleet/{SITE}/traffic/agv01/lease"
         wait_for_queryable(agent, own, timeout_s=PROMPT_S)
         assert query_json(agent, own, Msg, request=Msg(text="q"),
-                          timeout_s=PROMPT_S) == Msg(text="lease for agv-1")
+                          timeout_s=PROMPT_S) == Msg(text="lease for agv01")
         with pytest.raises(NoReplyError):
-            query_json(agent, f"fleet/{SITE}/traffic/agv-2/lease", Msg, request=Msg(text="q"),
+            query_json(agent, f"fleet/{SITE}/traffic/agv02/lease", Msg, request=Msg(text="q"),
                        timeout_s=1.0)
+
+
+def test_the_deploy_roster_names_agvs_of_the_bundled_site() -> None:
+    serials = {agv.id for agv in load_site(SITE).agvs}
+    assert set(EXAMPLE_ROSTER.agents) <= serials
+    for path in (DEPLOY / "router.json5", DEPLOY / "agent.json5",
+                 DEPLOY / "zenoh-users.example.txt"):
+        text = path.read_text(encoding="utf-8")
+        named = set(re.findall(r"\bagv-?\d+\b", text))
+        assert named and named <= serials, (path.name, named - serials)
