@@ -10,7 +10,7 @@ import argparse
 import sys
 
 from agvfleet.bench import BENCHMARKS, find, load
-from agvfleet.cli import UserError
+from agvfleet.cli import CommandParser, DefaultsHelpFormatter, UserError
 
 __all__ = ["register", "run"]
 
@@ -35,12 +35,12 @@ def run(args: argparse.Namespace) -> int:
     """Parse the benchmark's own options and run it."""
     bench = find(args.name)
     module = load(bench.name)
-    parser = argparse.ArgumentParser(prog=f"agvfleet bench {bench.name}",
-                                     description=bench.description)
+    parser = CommandParser(prog=f"agvfleet bench {bench.name}", description=bench.description,
+                           formatter_class=DefaultsHelpFormatter)
     module.add_arguments(parser)
     try:
         options = parser.parse_args(args.options)
-    except SystemExit as exc:          # --help, or argparse's own usage error
+    except SystemExit as exc:          # --help (a refusal is a one-line UserError)
         if exc.code in (0, None):
             return 0
         raise UserError(f"bad options for benchmark {bench.name!r} (see --help)") from None

@@ -134,8 +134,8 @@ def test_bench_planner_runs_on_small_inputs(capsys: pytest.CaptureFixture[str],
 
 
 def test_bench_rejects_unknown_names(capsys: pytest.CaptureFixture[str]) -> None:
-    with pytest.raises(SystemExit):
-        main(["bench", "nothing"])
+    status, _, err = _run(capsys, "bench", "nothing")
+    assert status == 1 and err.count("\n") == 1 and "invalid choice: 'nothing'" in err
     status, _, err = _run(capsys, "bench", "planner", "--sections", "nope")
     assert status == 1 and "unknown section" in err
 
