@@ -22,6 +22,7 @@ from dataclasses import asdict, dataclass
 from typing import TextIO
 
 from agvfleet.bench.jsonout import add_json_argument, write_json
+from agvfleet.commands.durations import duration_arg
 from fleet.site import load_site
 from sim.runner import FleetRunner, RunConfig
 
@@ -40,14 +41,19 @@ class _Case:
     demand: float
 
 
+def _hours(text: str) -> float:
+    """A duration option's value in hours."""
+    return duration_arg(text) / 3600.0
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The benchmark's options."""
     parser.add_argument("--sites", default="printing-factory,warehouse",
                         help="comma-separated bundled sites (default: both)")
     parser.add_argument("--sizes", default="5,10,20,40",
                         help="comma-separated fleet sizes (default 5,10,20,40)")
-    parser.add_argument("--hours", type=float, default=1.0,
-                        help="simulated hours per run (default 1)")
+    parser.add_argument("--duration", dest="hours", type=_hours, default="1h", metavar="TIME",
+                        help="site time per run: 600s, 10m, 1h")
     parser.add_argument("--seed", type=int, default=1, help="the runs' seed (default 1)")
     parser.add_argument("--demand", type=float, default=None,
                         help="demand scale for every site (default: printing-factory 4, "

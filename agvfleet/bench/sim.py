@@ -39,6 +39,7 @@ import planner.fusion as fusion_module
 from agents.controller import AgentController
 from agvfleet.bench.jsonout import add_json_argument, write_json
 from agvfleet.bench.sim_record import add_record_arguments, run_record
+from agvfleet.commands.durations import duration_arg, duration_or_zero_arg
 from agvfleet.devtools.timers import CallTimer, patched
 from fleet.site import Site, load_site
 from fleet.telemetry.frames import TelemetryFrame
@@ -276,10 +277,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="a site file or bundled site name (default: printing-factory)")
     parser.add_argument("--agvs", type=int, nargs="+", default=[5, 10, 20, 50],
                         help="fleet sizes, one run each (default: 5 10 20 50)")
-    parser.add_argument("--minutes", type=float, default=10.0,
-                        help="simulated minutes per run (default 10)")
-    parser.add_argument("--warmup", type=float, default=2.0, metavar="MINUTES",
-                        help="whole simulated minutes run before the timing starts (default 2)")
+    parser.add_argument("--duration", dest="minutes", type=_minutes, default="10m",
+                        metavar="TIME", help="site time per run, timed: 600s, 10m, 1h")
+    parser.add_argument("--warmup-duration", dest="warmup", type=_minutes_or_zero,
+                        default="2m", metavar="TIME",
+                        help="site time run before the timing starts, in whole minutes")
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--frame-every", type=int, default=10,
                         help="build a telemetry frame every N ticks (default 10: 1 per s)")
@@ -290,16 +292,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_record_arguments(parser)
 
 
+def _minutes(text: str) -> float:
+    """A duration option's value in minutes."""
+    return duration_arg(text) / 60.0
+
+
+def _minutes_or_zero(text: str) -> float:
+    return duration_or_zero_arg(text) / 60.0
+
+
 def run(args: argparse.Namespace, out: TextIO = sys.stdout) -> int:
     """Run the benchmark from parsed options; exit status 0 (the goal is reported)."""
     if getattr(args, "record", False):
         return run_record(args, out)
     if any(n < 1 for n in args.agvs):
         raise ValueError(f"--agvs must be >= 1, got {args.agvs}")
-    if not args.minutes > 0:
-        raise ValueError(f"--minutes must be > 0, got {args.minutes}")
-    if not args.warmup >= 0:
-        raise ValueError(f"--warmup must be >= 0, got {args.warmup}")
     if args.frame_every < 1:
         raise ValueError(f"--frame-every must be >= 1, got {args.frame_every}")
     site = load_site(args.site)

@@ -1,7 +1,7 @@
 """A load generator for ``agvfleet bench transport``: many AGVs' VDA 5050 states at a steady rate.
 
     python -m agvfleet.bench.state_load --connect tcp/127.0.0.1:7448 --site bench --agvs 100 \\
-        --rate 10 --duration 30
+        --rate 10 --duration 30s
 
 Publishes a valid state for each of ``--agvs`` serials (``agv001`` ...) ``--rate`` times a
 second for ``--duration`` seconds, spread evenly over each period. Each AGV stands idle at a
@@ -21,6 +21,7 @@ from collections.abc import Sequence
 
 import zenoh
 
+from agvfleet.commands.durations import duration_arg
 from fleet.kinds import StationKind
 from fleet.protocol import (
     SAFE,
@@ -109,7 +110,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--site", required=True, help="a site file (for parking spots)")
     parser.add_argument("--agvs", type=int, default=100)
     parser.add_argument("--rate", type=float, default=10.0, help="states per AGV per s")
-    parser.add_argument("--duration", type=float, default=30.0, help="wall seconds")
+    parser.add_argument("--duration", type=duration_arg, default="30s", metavar="TIME",
+                        help="wall time to publish for")
     args = parser.parse_args(argv)
     configure_process_logging("load")
     site = load_site(args.site)

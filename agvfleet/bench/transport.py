@@ -40,6 +40,7 @@ import zenoh
 
 from agvfleet.bench.jsonout import add_json_argument, write_json
 from agvfleet.bench.state_load import bench_serials
+from agvfleet.commands.durations import duration_arg, duration_or_zero_arg
 from agvfleet.launch import Launcher, free_endpoint
 from fleet.protocol import JobSubmit, JobSubmitReply, Order, jobs_submit_key
 from fleet.runtime.process import node_session
@@ -60,10 +61,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The benchmark's options."""
     parser.add_argument("--agvs", type=int, default=100, help="simulated AGVs (default 100)")
     parser.add_argument("--rate", type=float, default=10.0, help="states per AGV per s")
-    parser.add_argument("--window", type=float, default=20.0, help="measured wall seconds")
-    parser.add_argument("--warmup", type=float, default=4.0, help="wall seconds before it")
-    parser.add_argument("--jobs-every", type=float, default=0.2, metavar="S",
-                        help="one job submitted every S wall seconds in the window")
+    parser.add_argument("--duration", dest="window", type=duration_arg, default="20s",
+                        metavar="TIME", help="the measured window, wall time")
+    parser.add_argument("--warmup-duration", dest="warmup", type=duration_or_zero_arg,
+                        default="4s", metavar="TIME", help="wall time before the window")
+    parser.add_argument("--jobs-every", type=duration_arg, default="200ms", metavar="TIME",
+                        help="one job submitted this often in the window, wall time")
     add_json_argument(parser)
 
 

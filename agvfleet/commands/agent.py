@@ -14,14 +14,14 @@ from __future__ import annotations
 
 import argparse
 import logging
-import math
 import os
 from typing import Any
 
 from agents.node import AgentNode, NodeConfig, site_controller, site_traffic, warm_up
 from agents.sim_vehicle import SimVehicle
 from agvfleet.cli import UserError
-from agvfleet.commands.options import add_connection_arguments, check_agvs
+from agvfleet.commands.durations import duration_arg
+from agvfleet.commands.options import add_connection_arguments, agvs_argument, fleet_size
 from fleet.runtime.process import node_session, stop_on_signals
 from fleet.site import load_site
 from fleet.transport import configure_process_logging
@@ -41,10 +41,9 @@ def register(sub: Any) -> None:
     p.add_argument("--site", default=os.environ.get("AGVFLEET_SITE", "printing-factory"),
                    help="a site file or a bundled site name (default: $AGVFLEET_SITE or "
                         "printing-factory)")
-    p.add_argument("--agvs", type=int, default=None,
-                   help="the fleet is the site's first N AGVs (default: all of them)")
-    p.add_argument("--state-period", type=float, default=1.0, metavar="S",
-                   help="steady rate of the state, site seconds (default 1)")
+    agvs_argument(p)
+    p.add_argument("--state-period", type=duration_arg, default="1s", metavar="TIME",
+                   help="steady rate of the state, site time")
     p.add_argument("--no-coordination", action="store_true",
                    help="no traffic layer (intents, zone leases): the purely reactive agent")
     add_connection_arguments(p)
@@ -54,15 +53,13 @@ def register(sub: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     """Serve until SIGINT or SIGTERM."""
     configure_process_logging(f"agent-{args.serial}", args.log_level)
-    if not (math.isfinite(args.state_period) and args.state_period > 0):
-        raise UserError(f"--state-period must be > 0 s, got {args.state_period}")
     site = load_site(args.site)
-    check_agvs(args.agvs, site)
+    agvs = fleet_size(args.agvs, site)
     if args.serial not in {a.id for a in site.agvs}:
         raise UserError(f"site {site.name!r} has no AGV {args.serial!r}")
-    took = warm_up(site, args.serial, fleet_size=args.agvs, traffic=not args.no_coordination)
+    took = warm_up(site, args.serial, fleet_size=agvs, traffic=not args.no_coordination)
     log.info("planner warmed up in %.1f s", took)
-    controller = site_controller(site, args.serial, fleet_size=args.agvs)
+    controller = site_controller(site, args.serial, fleet_size=agvs)
     traffic = None if args.no_coordination else site_traffic(site, controller)
     radii = {a.id: a.radius_m for a in site.agvs}
     name = f"agent {args.serial}"

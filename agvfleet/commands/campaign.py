@@ -1,7 +1,7 @@
 """``agvfleet campaign``: does a site's layout, at each fleet size, carry the production plan?
 
-    agvfleet campaign --sizes 10,20,40 --seeds 1-10 --hours 8 --out campaign/
-    agvfleet campaign warehouse --sizes 20 --seeds 1,2 --hours 1 --check
+    agvfleet campaign --sizes 10,20,40 --seeds 1-10 --duration 8h --out campaign/
+    agvfleet campaign warehouse --sizes 20 --seeds 1,2 --duration 1h --check
 
 Runs one shift per fleet size and seed (:mod:`sim.campaign`), two or more at a time, and
 prints a table per fleet size: jobs released and done, collisions, stuck events (an AGV
@@ -27,6 +27,8 @@ from pathlib import Path
 from typing import TextIO
 
 from agvfleet.cli import UserError
+from agvfleet.commands.durations import duration_arg, format_duration
+from agvfleet.commands.options import removed_option, site_argument
 from fleet.site import load_site
 from sim.campaign import (
     ShiftRecord,
@@ -49,14 +51,13 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = sub.add_parser("campaign",
                        description="Run one simulated shift per fleet size and seed and say, "
                                    "per size, whether any had a collision or a stuck AGV.")
-    p.add_argument("site", nargs="?", default="printing-factory",
-                   help="a site file or a bundled site name (default: printing-factory)")
-    p.add_argument("--sizes", default="10,20,40",
-                   help="comma-separated fleet sizes (default 10,20,40)")
+    site_argument(p)
+    p.add_argument("--sizes", default="10,20,40", help="comma-separated fleet sizes")
     p.add_argument("--seeds", default="1-10",
-                   help="seeds: a range A-B and/or a comma-separated list (default 1-10)")
-    p.add_argument("--hours", type=float, default=8.0,
-                   help="simulated hours per shift (default 8)")
+                   help="seeds: a range A-B and/or a comma-separated list")
+    p.add_argument("--duration", type=duration_arg, default="8h", metavar="TIME",
+                   help="site time per shift: 600s, 10m, 8h, 1h30m")
+    removed_option(p, "--hours", "--duration with a unit, e.g. --duration 8h")
     p.add_argument("--no-coordination", action="store_true",
                    help="the purely reactive fleet (the baseline)")
     p.add_argument("--demand-scale", type=float, default=None,
@@ -105,8 +106,7 @@ def _sizes(text: str, available: int, site: str) -> list[int]:
 
 def run(args: argparse.Namespace) -> int:
     """Run the campaign's missing shifts, print the table; see the module docstring."""
-    if not (math.isfinite(args.hours) and args.hours > 0):
-        raise UserError(f"--hours must be a positive number, got {args.hours}")
+    hours = args.duration / 3600.0
     if args.workers < 1:
         raise UserError(f"--workers must be at least 1, got {args.workers}")
     if args.demand_scale is not None and not (math.isfinite(args.demand_scale)
@@ -115,14 +115,15 @@ def run(args: argparse.Namespace) -> int:
     site = load_site(args.site)          # a bad site fails here, before any shift runs
     sizes = _sizes(args.sizes, len(site.agvs), site.name)
     seeds = parse_seeds(args.seeds)
-    specs = [ShiftSpec(args.site, n, s, args.hours, not args.no_coordination,
+    specs = [ShiftSpec(args.site, n, s, hours, not args.no_coordination,
                        args.demand_scale) for n in sizes for s in seeds]
     with tempfile.TemporaryDirectory(prefix="agvfleet-campaign-") as scratch:
         folder = args.out if args.out is not None else Path(scratch)
         folder.mkdir(parents=True, exist_ok=True)
         records = {spec: load_shift(shift_path(folder, spec), spec) for spec in specs}
         todo = [spec for spec, record in records.items() if record is None]
-        print(f"agvfleet campaign: {site.name}, {len(specs)} shifts of {args.hours:g} h "
+        print(f"agvfleet campaign: {site.name}, {len(specs)} shifts of "
+              f"{format_duration(args.duration)} "
               f"({len(specs) - len(todo)} already in {folder}), {len(todo)} to run on "
               f"{min(args.workers, max(len(todo), 1))} workers", file=sys.stderr)
         with ProcessPoolExecutor(max_workers=args.workers) as pool:
@@ -159,7 +160,7 @@ def _write(path: Path, record: ShiftRecord) -> None:
 def _print_table(site: str, args: argparse.Namespace, summaries: Mapping[int, SizeSummary],
                  out: TextIO) -> None:
     mode = "reactive (coordination off)" if args.no_coordination else "coordination on"
-    print(f"{site}, {args.hours:g} h shifts, {mode}, demand x"
+    print(f"{site}, {format_duration(args.duration)} shifts, {mode}, demand x"
           f"{args.demand_scale if args.demand_scale is not None else 1:g}", file=out)
     print(f"{'AGVs':>4} {'shifts':>6} {'released':>8} {'done':>6} {'acctd':>5} "
           f"{'collis':>6} {'stuck':>5} {'dl res':>6} {'yields':>9} {'parking':>7} "

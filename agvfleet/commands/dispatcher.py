@@ -16,13 +16,18 @@ from __future__ import annotations
 
 import argparse
 import logging
-import math
 import threading
 from pathlib import Path
 from typing import Any
 
 from agvfleet.cli import UserError
-from agvfleet.commands.options import add_connection_arguments, check_agvs, site_argument
+from agvfleet.commands.durations import duration_or_zero_arg
+from agvfleet.commands.options import (
+    add_connection_arguments,
+    agvs_argument,
+    fleet_size,
+    site_argument,
+)
 from fleet.dispatch.assignment import Policy
 from fleet.dispatch.service import (
     DispatcherService,
@@ -58,11 +63,12 @@ def register(sub: Any) -> None:
     p.add_argument("--clock", choices=("wall", "sim"), default="wall",
                    help="site time from the wall clock (a real site, default) or from the "
                         "simulated world's clock topic")
-    p.add_argument("--agvs", type=int, default=None,
-                   help="the site's first N AGVs make the fleet (default: all of them)")
-    p.add_argument("--policy", choices=[q.value for q in Policy], default="hungarian")
-    p.add_argument("--round-period", type=float, default=None, metavar="S",
-                   help="least site time between two dispatch rounds (default 2 s)")
+    agvs_argument(p)
+    p.add_argument("--policy", choices=[q.value for q in Policy], default="hungarian",
+                   help="assignment policy (greedy is the baseline)")
+    p.add_argument("--round-period", type=duration_or_zero_arg, default=None, metavar="TIME",
+                   help="least site time between two dispatch rounds (default 2s; 0: every "
+                        "tick)")
     p.add_argument("--no-coordination", action="store_true",
                    help="no traffic coordination (zone leases, deadlock resolution): the "
                         "purely reactive fleet")
@@ -77,11 +83,7 @@ def run(args: argparse.Namespace) -> int:
     """Serve until SIGINT or SIGTERM."""
     configure_process_logging("dispatcher", args.log_level)
     site = load_site(args.site)
-    check_agvs(args.agvs, site)
-    if args.round_period is not None and not (math.isfinite(args.round_period)
-                                              and args.round_period >= 0):
-        raise UserError(f"--round-period must be >= 0 s, got {args.round_period}")
-    agvs = site.agvs[:args.agvs] if args.agvs is not None else site.agvs
+    agvs = site.agvs[:fleet_size(args.agvs, site)]
     store_path = args.store or Path(f"{site.name}.jobs.db")
     lock = StoreLock(store_path, owner=f"dispatcher of {site.name}")
     with stop_on_signals("dispatcher") as stop:

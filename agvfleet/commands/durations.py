@@ -11,7 +11,7 @@ import argparse
 import math
 import re
 
-__all__ = ["duration_arg", "format_duration", "parse_duration"]
+__all__ = ["duration_arg", "duration_or_zero_arg", "format_duration", "parse_duration"]
 
 _UNIT_S = {"ms": 0.001, "s": 1.0, "m": 60.0, "h": 3600.0, "d": 86400.0}
 _PART = re.compile(r"(\d+(?:\.\d*)?|\.\d+)(ms|s|m|h|d)")
@@ -49,6 +49,16 @@ def duration_arg(text: str) -> float:
         return parse_duration(text)
     except ValueError as error:
         raise argparse.ArgumentTypeError(str(error)) from None
+
+
+def duration_or_zero_arg(text: str) -> float:
+    """argparse ``type=`` for a duration that may also be ``0`` (none at all)."""
+    try:
+        if float(text.strip()) == 0:
+            return 0.0
+    except ValueError:
+        pass
+    return duration_arg(text)
 
 
 def format_duration(seconds: float) -> str:

@@ -10,7 +10,11 @@ from agvfleet.cli import UserError
 from fleet.site import Site
 from fleet.transport import DEFAULT_ENDPOINT
 
-__all__ = ["add_connection_arguments", "check_agvs", "site_argument"]
+__all__ = ["DEFAULT_FLEET_MAX", "add_connection_arguments", "agvs_argument", "check_agvs",
+           "fleet_size", "removed_option", "site_argument"]
+
+# --agvs not given: the site's AGVs, but no more than this many.
+DEFAULT_FLEET_MAX = 8
 
 
 def site_argument(parser: argparse.ArgumentParser) -> None:
@@ -30,6 +34,31 @@ def add_connection_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--allow-remote", action="store_true",
                         help="accept endpoints that are not loopback (a real site's network)")
     parser.add_argument("--log-level", default="INFO", help="DEBUG, INFO, WARNING or ERROR")
+
+
+def agvs_argument(parser: argparse.ArgumentParser) -> None:
+    """--agvs N: the site's first N AGVs; not given, all the site has up to
+    :data:`DEFAULT_FLEET_MAX` (see :func:`fleet_size`)."""
+    parser.add_argument("--agvs", type=int, default=None, metavar="N",
+                        help="the fleet is the site's first N AGVs (default: all the site "
+                             f"has, up to {DEFAULT_FLEET_MAX})")
+
+
+def fleet_size(agvs: int | None, site: Site) -> int:
+    """The fleet size ``--agvs`` asks for (checked), or the default for the site."""
+    check_agvs(agvs, site)
+    return agvs if agvs is not None else min(len(site.agvs), DEFAULT_FLEET_MAX)
+
+
+def removed_option(parser: argparse.ArgumentParser, option: str, instead: str) -> None:
+    """A hidden ``option`` that is no more: using it is a one-line error naming ``instead``."""
+
+    class _Removed(argparse.Action):
+        def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace,
+                     values: object, option_string: str | None = None) -> None:
+            parser.error(f"{option} is gone: write {instead}")
+
+    parser.add_argument(option, action=_Removed, help=argparse.SUPPRESS)
 
 
 def check_agvs(agvs: int | None, site: Site) -> None:

@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from agvfleet.cli import UserError
+from agvfleet.commands.durations import duration_arg
 from planner.astar import DEFAULT_WEIGHT_CAP, Corners, Heuristic, SearchWorkspace
 from planner.errors import NoPathError, SearchLimitError
 from planner.global_planner import Method, plan_path, warm_up
@@ -57,7 +58,8 @@ def _add_search_options(p: argparse.ArgumentParser, *, corners_default: str) -> 
                    help="strict: a diagonal step needs both side cells free (MovingAI's "
                         "rule); allow: paths may graze obstacle corners "
                         f"(default {corners_default})")
-    p.add_argument("--heuristic", choices=("octile", "euclidean"), default="octile")
+    p.add_argument("--heuristic", choices=("octile", "euclidean"), default="octile",
+                   help="the search's distance estimate")
     p.add_argument("--weight-cap", type=float, default=DEFAULT_WEIGHT_CAP, metavar="W",
                    help="improved A*: the weight clamp(1/Q, 1, W), cost <= W x optimal "
                         f"(default {DEFAULT_WEIGHT_CAP})")
@@ -81,8 +83,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    help="move a blocked or off-map endpoint to the nearest free cell within "
                         "M metres (default 0: no snapping)")
     p.add_argument("--max-expansions", type=int, default=None, metavar="N")
-    p.add_argument("--time-budget", type=float, default=None, metavar="S",
-                   help="give up after S seconds of search")
+    p.add_argument("--time-budget", type=duration_arg, default=None, metavar="TIME",
+                   help="give up after this much search time, e.g. 500ms")
     p.set_defaults(func=run_plan)
 
     s = sub.add_parser("scen",

@@ -1,7 +1,7 @@
 """``agvfleet sim``: the whole fleet of a site in one process, in lockstep, and its KPIs.
 
     agvfleet sim                                   # printing-factory, 8 AGVs, 1 h, seed 1
-    agvfleet sim printing-factory --agvs 20 --hours 8 --seed 3 --json
+    agvfleet sim printing-factory --agvs 20 --duration 8h --seed 3 --json
     agvfleet sim --record run.rrd                  # also record for the Rerun viewer
 
 The command line is an edge of the system: it may import the simulator, which
@@ -19,7 +19,8 @@ from pathlib import Path
 from typing import TextIO
 
 from agvfleet.cli import UserError
-from agvfleet.commands.options import check_agvs
+from agvfleet.commands.durations import duration_arg
+from agvfleet.commands.options import agvs_argument, fleet_size, removed_option, site_argument
 from fleet.dispatch.assignment import Policy
 from fleet.site import load_site
 from fleet.viewer.entities import recording_id_for
@@ -34,17 +35,19 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = sub.add_parser("sim",
                        description="Run World + Dispatcher + one AgentController per AGV in one "
                                    "process, in fixed steps, and print the KPIs.")
-    p.add_argument("site", nargs="?", default="printing-factory",
-                   help="a site file or a bundled site name (default: printing-factory)")
-    p.add_argument("--agvs", type=int, default=8, help="how many AGVs (the site's first N)")
-    p.add_argument("--hours", type=float, default=1.0, help="simulated hours (default 1)")
-    p.add_argument("--seed", type=int, default=1, help="the world's seed (default 1)")
+    site_argument(p)
+    agvs_argument(p)
+    p.add_argument("--duration", type=duration_arg, default="1h", metavar="TIME",
+                   help="site time to simulate: 600s, 10m, 8h, 1h30m")
+    removed_option(p, "--hours", "--duration with a unit, e.g. --duration 8h")
+    p.add_argument("--seed", type=int, default=1, help="the world's seed")
     p.add_argument("--policy", choices=[p.value for p in Policy], default="hungarian",
-                   help="assignment policy (default hungarian; greedy is the baseline)")
+                   help="assignment policy (greedy is the baseline)")
     p.add_argument("--no-coordination", action="store_true",
                    help="turn traffic coordination off: the purely reactive fleet")
     p.add_argument("--demand-scale", type=float, default=None,
-                   help="multiply every job generator's rate by this")
+                   help="multiply every job generator's rate by this (default: the site's "
+                        "plan as it is)")
     p.add_argument("--store", type=Path, default=None,
                    help="keep the job store in this SQLite file (default: a temporary one)")
     p.add_argument("--record", type=Path, default=None, metavar="FILE.rrd",
@@ -57,15 +60,14 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the simulation; exit status 0 when it ran (the KPIs say how well)."""
-    if not (math.isfinite(args.hours) and args.hours > 0):
-        raise UserError(f"--hours must be a positive number, got {args.hours}")
     if args.record_every < 1:
         raise UserError(f"--record-every must be at least 1 tick, got {args.record_every}")
     site = load_site(args.site)
     if args.demand_scale is not None:
         site = site.with_demand_scale(args.demand_scale)
-    check_agvs(args.agvs, site)
-    config = RunConfig(agvs=args.agvs, hours=args.hours, seed=args.seed,
+    agvs = fleet_size(args.agvs, site)
+    hours = args.duration / 3600.0
+    config = RunConfig(agvs=agvs, hours=hours, seed=args.seed,
                        policy=Policy(args.policy), store_path=args.store,
                        coordination=not args.no_coordination, frame_every=args.record_every)
     runner = FleetRunner(site, config)
@@ -73,7 +75,7 @@ def run(args: argparse.Namespace) -> int:
     if args.record is not None:
         # One id per scenario and seed: the same run is the same recording, another run
         # of the site (more AGVs, another policy) is not merged with it in the viewer.
-        scenario = (f"{site.name}:{args.agvs}:{args.hours:g}h:{args.policy}:"
+        scenario = (f"{site.name}:{agvs}:{hours:g}h:{args.policy}:"
                     f"{'reactive' if args.no_coordination else 'coordinated'}:"
                     f"{site.spec.demand_scale:g}")
         try:

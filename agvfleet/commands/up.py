@@ -1,7 +1,7 @@
 """``agvfleet up SITE --agvs N``: the whole distributed fleet on this machine, then its KPIs.
 
-    agvfleet up printing-factory --agvs 3 --duration 300            # lockstep, seed 1
-    agvfleet up --agvs 8 --mode realtime --speedup 10 --duration 600 --json
+    agvfleet up printing-factory --agvs 3 --duration 5m             # lockstep, seed 1
+    agvfleet up --agvs 8 --mode realtime --speedup 10 --duration 10m --json
     agvfleet up --agvs 3 --no-coordination                          # the reactive baseline
 
 Starts, as separate processes on loopback (a free port unless ``--endpoint`` is given): the
@@ -28,7 +28,8 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from agvfleet.cli import UserError
-from agvfleet.commands.options import check_agvs, site_argument
+from agvfleet.commands.durations import duration_arg, format_duration
+from agvfleet.commands.options import agvs_argument, fleet_size, site_argument
 from agvfleet.commands.sim import format_kpis
 from agvfleet.launch import Launched, Launcher, LaunchError, free_endpoint
 from fleet.dispatch.assignment import Policy
@@ -56,20 +57,26 @@ def register(sub: Any) -> None:
                                    "print a live summary, stop them all at the end or on "
                                    "Ctrl-C, and print the KPIs.")
     site_argument(p)
-    p.add_argument("--agvs", type=int, default=3, help="how many AGVs (the site's first N)")
-    p.add_argument("--duration", type=float, default=300.0, metavar="S",
-                   help="site seconds to simulate (default 300)")
-    p.add_argument("--seed", type=int, default=1, help="the world's seed (default 1)")
-    p.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
+    agvs_argument(p)
+    p.add_argument("--duration", type=duration_arg, default="5m", metavar="TIME",
+                   help="site time to simulate: 600s, 10m, 8h, 1h30m (a bare number is "
+                        "seconds)")
+    p.add_argument("--seed", type=int, default=1, help="the world's seed")
+    p.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep",
+                   help="lockstep: as fast as the agents answer; realtime: on the wall clock")
     p.add_argument("--speedup", type=float, default=1.0,
-                   help="realtime: site seconds per wall second (default 1)")
-    p.add_argument("--policy", choices=[q.value for q in Policy], default="hungarian")
+                   help="realtime: site seconds per wall second")
+    p.add_argument("--policy", choices=[q.value for q in Policy], default="hungarian",
+                   help="assignment policy (greedy is the baseline)")
     p.add_argument("--no-coordination", action="store_true",
                    help="no traffic coordination: the purely reactive fleet (the baseline)")
     p.add_argument("--endpoint", default=None,
                    help="the router's endpoint (default: a free loopback port)")
-    p.add_argument("--store", type=Path, default=None, help="the dispatcher's job store")
-    p.add_argument("--log-dir", type=Path, default=None, help="keep every process's log here")
+    p.add_argument("--store", type=Path, default=None,
+                   help="the dispatcher's job store (default: one in a temporary folder)")
+    p.add_argument("--log-dir", type=Path, default=None,
+                   help="keep every process's log here (default: a temporary folder, "
+                        "removed at the end unless something failed)")
     p.add_argument("--json", action="store_true", help="print the KPIs as one JSON object")
     p.set_defaults(func=run)
 
@@ -102,11 +109,9 @@ class _Summary:
 
 
 def _check(args: argparse.Namespace, site: Site) -> None:
-    check_agvs(args.agvs, site)
-    for name in ("duration", "speedup"):
-        value = getattr(args, name)
-        if not (math.isfinite(value) and value > 0):
-            raise UserError(f"--{name} must be a positive number, got {value}")
+    args.agvs = fleet_size(args.agvs, site)
+    if not (math.isfinite(args.speedup) and args.speedup > 0):
+        raise UserError(f"--speedup must be a positive number, got {args.speedup}")
     if args.endpoint is not None:
         check_endpoints([args.endpoint], allow_remote=False, what="--endpoint")
 
@@ -165,8 +170,8 @@ def _run_fleet(args: argparse.Namespace, site: str, endpoint: str, store: Path, 
         "--policy", args.policy, "--report", str(report), *connect])
     # once ready it stops on SIGTERM with its KPIs; before that a signal would just kill it
     world.wait_ready(r"ready: world", timeout_s=_READY_S)
-    print(f"[up] {len(agents)} agents, world in {args.mode}; running {args.duration:g} s of "
-          "site time", file=err)
+    print(f"[up] {len(agents)} agents, world in {args.mode}; running "
+          f"{format_duration(args.duration)} of site time", file=err)
     finished = _watch(site, endpoint, launcher, world, len(agents), stop, err)
     if not finished:
         world.stop()

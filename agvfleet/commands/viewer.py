@@ -1,7 +1,7 @@
 """``agvfleet viewer``: the fleet in the Rerun viewer, native where a display exists, else web.
 
     agvfleet viewer printing-factory             # a running fleet, live over zenoh
-    agvfleet viewer --connect tcp/127.0.0.1:7448 --save live.rrd --duration 600
+    agvfleet viewer --connect tcp/127.0.0.1:7448 --save live.rrd --duration 10m
     agvfleet viewer --rrd run.rrd                # open a recording
     agvfleet viewer --rrd run.rrd --web          # serve it on 127.0.0.1 and print the URL
     agvfleet viewer --demo [--save d.rrd]        # synthetic frames (no simulator, no zenoh)
@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import logging
-import math
 import signal
 import sys
 import threading
@@ -29,6 +28,7 @@ from types import FrameType
 from typing import Any
 
 from agvfleet.cli import UserError
+from agvfleet.commands.durations import duration_arg
 from agvfleet.commands.options import add_connection_arguments, site_argument
 from fleet.runtime.process import node_session
 from fleet.site import load_site
@@ -71,11 +71,11 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--clock", choices=("auto", "sim", "wall"), default="auto",
                    help="live: frames on the simulated world's clock, or every --period of "
                         "wall time (a real site); auto: the world's if one answers")
-    p.add_argument("--period", type=float, default=0.1, metavar="S",
-                   help="live, wall clock: seconds between frames (default 0.1)")
-    p.add_argument("--duration", type=float, default=None, metavar="S",
-                   help="live: stop after this many site seconds (default: until stopped or "
-                        "the simulated run is over)")
+    p.add_argument("--period", type=duration_arg, default="100ms", metavar="TIME",
+                   help="live, wall clock: time between frames")
+    p.add_argument("--duration", type=duration_arg, default=None, metavar="TIME",
+                   help="live: stop after this much site time, e.g. 10m (default: until "
+                        "stopped or the simulated run is over)")
     p.add_argument("--manufacturer", default=None,
                    help="live: only the AGVs of this manufacturer (default: any)")
     add_connection_arguments(p)
@@ -103,10 +103,6 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run_bridge(args: argparse.Namespace, *, web: bool, show: bool) -> int:
-    for name in ("period", "duration"):
-        value = getattr(args, name)
-        if value is not None and not (math.isfinite(value) and value > 0):
-            raise UserError(f"--{name} must be a positive number of seconds, got {value}")
     site = load_site(args.site)
     configure_process_logging("viewer", args.log_level)
     try:

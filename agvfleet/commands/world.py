@@ -20,7 +20,13 @@ from pathlib import Path
 from typing import Any
 
 from agvfleet.cli import UserError
-from agvfleet.commands.options import add_connection_arguments, check_agvs, site_argument
+from agvfleet.commands.durations import duration_arg
+from agvfleet.commands.options import (
+    add_connection_arguments,
+    agvs_argument,
+    fleet_size,
+    site_argument,
+)
 from fleet.dispatch.assignment import Policy
 from fleet.runtime.process import node_session, stop_on_signals
 from fleet.site import load_site
@@ -39,23 +45,26 @@ def register(sub: Any) -> None:
                                    "production plan) and serve it to the agents over zenoh, "
                                    "in lockstep or in real time.")
     site_argument(p)
-    p.add_argument("--agvs", type=int, default=8, help="how many AGVs (the site's first N)")
-    p.add_argument("--seed", type=int, default=1, help="the world's seed (default 1)")
-    p.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
+    agvs_argument(p)
+    p.add_argument("--seed", type=int, default=1, help="the world's seed")
+    p.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep",
+                   help="lockstep: a tick when every agent answered; realtime: on the wall "
+                        "clock")
     p.add_argument("--speedup", type=float, default=1.0,
-                   help="realtime: site seconds per wall second (default 1)")
-    p.add_argument("--duration", type=float, default=3600.0, metavar="S",
-                   help="site seconds to simulate (default 3600)")
+                   help="realtime: site seconds per wall second")
+    p.add_argument("--duration", type=duration_arg, default="1h", metavar="TIME",
+                   help="site time to simulate: 600s, 10m, 8h, 1h30m (a bare number is "
+                        "seconds)")
     p.add_argument("--no-releases", action="store_true",
                    help="do not submit the production plan's jobs")
     p.add_argument("--policy", choices=[q.value for q in Policy], default="hungarian",
                    help="the dispatcher's policy, for the KPI record")
     p.add_argument("--no-coordination", action="store_true",
                    help="the fleet runs without traffic coordination, for the KPI record")
-    p.add_argument("--agent-wait", type=float, default=30.0, metavar="S",
-                   help="lockstep: how long a tick waits for a live agent (default 30 s)")
-    p.add_argument("--start-timeout", type=float, default=60.0, metavar="S",
-                   help="how long to wait for the dispatcher and the agents (default 60 s)")
+    p.add_argument("--agent-wait", type=duration_arg, default="30s", metavar="TIME",
+                   help="lockstep: how long a tick waits for a live agent")
+    p.add_argument("--start-timeout", type=duration_arg, default="1m", metavar="TIME",
+                   help="how long to wait for the dispatcher and the agents")
     p.add_argument("--report", type=Path, default=None, metavar="FILE.json",
                    help="write the KPIs there as one JSON object")
     add_connection_arguments(p)
@@ -66,12 +75,10 @@ def run(args: argparse.Namespace) -> int:
     """Run the world; exit status 0 when the run finished."""
     configure_process_logging("world", args.log_level)
     site = load_site(args.site)
-    check_agvs(args.agvs, site)
-    for name in ("speedup", "duration", "agent_wait", "start_timeout"):
-        value = getattr(args, name)
-        if not (math.isfinite(value) and value > 0):
-            raise UserError(f"--{name.replace('_', '-')} must be a positive number, got {value}")
-    config = WorldNodeConfig(agvs=args.agvs, seed=args.seed, mode=args.mode,
+    agvs = fleet_size(args.agvs, site)
+    if not (math.isfinite(args.speedup) and args.speedup > 0):
+        raise UserError(f"--speedup must be a positive number, got {args.speedup}")
+    config = WorldNodeConfig(agvs=agvs, seed=args.seed, mode=args.mode,
                              speedup=args.speedup, duration_s=args.duration,
                              releases=not args.no_releases, agent_wait_s=args.agent_wait,
                              start_timeout_s=args.start_timeout, policy=args.policy,

@@ -2,10 +2,10 @@
 remaining paths, people and pallets, as one PNG.
 
     python -m agvfleet.devtools.snapshot docs/images/printing-factory.png
-    python -m agvfleet.devtools.snapshot out.png --site warehouse --agvs 20 --minutes 5
+    python -m agvfleet.devtools.snapshot out.png --site warehouse --agvs 20 --duration 5m
 
 It runs :class:`sim.runner.FleetRunner` (the run of ``agvfleet sim`` with the same site,
-fleet size and seed) for ``--minutes`` of site time and draws the telemetry frame of the
+fleet size and seed) for ``--duration`` of site time and draws the telemetry frame of the
 last tick, north up. A tool for the documentation, not a test.
 """
 
@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 from PIL import Image, ImageDraw
 
+from agvfleet.commands.durations import duration_arg, duration_or_zero_arg
 from fleet.site import Site, load_site
 from fleet.telemetry.frames import TelemetryFrame
 
@@ -152,19 +153,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--site", default="printing-factory",
                         help="a site file or bundled site name (default printing-factory)")
     parser.add_argument("--agvs", type=int, default=8, help="fleet size (default 8)")
-    parser.add_argument("--minutes", type=float, default=20.0,
-                        help="site time before the picture (default 20)")
-    parser.add_argument("--pallet-within", type=float, default=30.0, metavar="MINUTES",
-                        help="wait up to this long after --minutes for a pallet to stand "
-                             "(default 30; 0: take the frame at --minutes)")
+    parser.add_argument("--duration", type=duration_arg, default="20m", metavar="TIME",
+                        help="site time before the picture (default 20m)")
+    parser.add_argument("--pallet-within", type=duration_or_zero_arg, default="30m",
+                        metavar="TIME",
+                        help="wait up to this long after --duration for a pallet to stand "
+                             "(default 30m; 0: take the frame at --duration)")
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--px", type=int, default=4, help="pixels per map cell (default 4)")
     args = parser.parse_args(argv)
-    if not args.minutes > 0 or args.px < 1:
-        parser.error("--minutes must be > 0 and --px >= 1")
+    if args.px < 1:
+        parser.error("--px must be >= 1")
     site = load_site(args.site)
-    frame = frame_at(site, agvs=args.agvs, minutes=args.minutes, seed=args.seed,
-                     pallet_within_min=args.pallet_within)
+    frame = frame_at(site, agvs=args.agvs, minutes=args.duration / 60.0,
+                     seed=args.seed, pallet_within_min=args.pallet_within / 60.0)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     draw(site, frame, px_per_cell=args.px).save(args.out, optimize=True)
     print(f"{args.out}: t = {frame.t:.1f} s, {_count(len(frame.agvs), 'AGV')}, "

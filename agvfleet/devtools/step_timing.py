@@ -11,7 +11,7 @@ wrapping them for the run (:mod:`agvfleet.devtools.timers`); nothing is timed in
 tests. Figures are per AGV per period, in microseconds; the fleet
 simulator's budget at 20 AGVs and 60x real time is about 80 us for all of it.
 
-Example: ``python -m agvfleet.devtools.step_timing --agvs 20 --seconds 60``.
+Example: ``python -m agvfleet.devtools.step_timing --agvs 20 --duration 60s``.
 """
 
 from __future__ import annotations
@@ -30,6 +30,7 @@ import planner.fusion as fusion_module
 from agents.controller import AgentController
 from agents.known_map import KnownMap
 from agents.observation import Peers
+from agvfleet.commands.durations import duration_arg
 from agvfleet.devtools.timers import CallTimer, patched
 from fleet.protocol import HeaderCounter, Subtopic, Waypoint, site_timestamp, transport_order
 from fleet.site import load_site
@@ -108,10 +109,11 @@ def main(argv: list[str] | None = None, out: TextIO = sys.stdout) -> int:
     parser = argparse.ArgumentParser(prog="python -m agvfleet.devtools.step_timing",
                                      description=__doc__.splitlines()[0])
     parser.add_argument("--agvs", type=int, default=20)
-    parser.add_argument("--seconds", type=float, default=60.0)
+    parser.add_argument("--duration", type=duration_arg, default="60s", metavar="TIME",
+                        help="site time to run (default 60s)")
     parser.add_argument("--seed", type=int, default=1)
     args = parser.parse_args(argv)
-    r = measure(agvs=args.agvs, seconds=args.seconds, seed=args.seed)
+    r = measure(agvs=args.agvs, seconds=args.duration, seed=args.seed)
     names = {"step": "controller (own work)", "fusion": "fusion planner around the DWA",
              "dwa_step": "dwa_step wrapper", "kernel": "DWA kernel (compiled)"}
     print(f"{r.agvs} AGVs, {r.steps} controller steps; us per AGV step (own time)", file=out)

@@ -29,7 +29,7 @@ def test_a_timed_run_splits_its_wall_time_into_the_parts() -> None:
 
 
 def test_the_command_prints_the_table_and_the_goal(capsys: pytest.CaptureFixture[str]) -> None:
-    status = main(["bench", "sim", "--agvs", "2", "--minutes", "0.2", "--warmup", "0",
+    status = main(["bench", "sim", "--agvs", "2", "--duration", "12s", "--warmup-duration", "0",
                    "--busy-only"])
     out = capsys.readouterr().out
     assert status == 0
@@ -59,7 +59,7 @@ def test_the_goal_is_judged_at_the_sites_demand_with_telemetry_busy_demand_besid
 
 
 @pytest.mark.parametrize(("argv", "word"), [(["--agvs", "0"], "--agvs"),
-                                            (["--minutes", "0"], "--minutes"),
+                                            (["--duration", "0"], "argument --duration"),
                                             (["--agvs", "99"], "asked for [99]")])
 def test_bad_options_are_refused_with_a_reason(capsys: pytest.CaptureFixture[str],
                                                argv: list[str], word: str) -> None:

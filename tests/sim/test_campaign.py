@@ -79,7 +79,7 @@ def test_a_size_meets_the_bar_only_without_collisions_stuck_agvs_or_lost_jobs() 
 
 def _campaign(capsys: pytest.CaptureFixture[str], out: Path,
               *extra: str) -> tuple[int, str, str]:
-    status = main(["campaign", "--sizes", "2", "--seeds", "1-2", "--hours", "0.01",
+    status = main(["campaign", "--sizes", "2", "--seeds", "1-2", "--duration", "36s",
                    "--workers", "1", "--out", str(out), *extra])
     stdout, stderr = capsys.readouterr()
     return status, stdout, stderr
@@ -125,7 +125,7 @@ def test_a_shift_of_another_campaign_in_the_folder_is_neither_taken_nor_overwrit
     assert status == 0
     kept = shift_path(tmp_path, ShiftSpec("printing-factory", agvs=2, seed=1, hours=0.01))
     before = kept.read_bytes()
-    status = main(["campaign", "--sizes", "2", "--seeds", "1", "--hours", "0.005",
+    status = main(["campaign", "--sizes", "2", "--seeds", "1", "--duration", "18s",
                    "--workers", "1", "--out", str(tmp_path)])
     _, err = capsys.readouterr()
     assert status == 1 and "another campaign's shift" in err and "Traceback" not in err
@@ -138,7 +138,8 @@ def test_a_shift_of_another_campaign_in_the_folder_is_neither_taken_nor_overwrit
     (["--sizes", "0"], "at least 1"),
     (["--sizes", "2,999"], "too many"),
     (["--sizes", "two"], "not a comma-separated list"),
-    (["--hours", "0"], "--hours must be a positive number"),
+    (["--duration", "0"], "argument --duration: duration '0' must be a positive time"),
+    (["--hours", "8"], "--hours is gone: write --duration"),
     (["--workers", "0"], "--workers must be at least 1"),
     (["--demand-scale", "-2"], "--demand-scale must be a positive number"),
     (["no-such-site"], "no-such-site"),

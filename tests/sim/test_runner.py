@@ -45,7 +45,7 @@ def test_the_reactive_baseline_runs_without_traffic_layer() -> None:
 
 def test_sim_command_prints_the_kpis_as_json() -> None:
     out = subprocess.run(
-        [sys.executable, "-m", "agvfleet.cli", "sim", "--agvs", "2", "--hours", "0.02",
+        [sys.executable, "-m", "agvfleet.cli", "sim", "--agvs", "2", "--duration", "72s",
          "--seed", "5", "--json"], capture_output=True, text=True, timeout=600, check=True)
     k = json.loads(out.stdout)
     for key in ("jobs_completed", "collisions", "sim_seconds", "wall_seconds",
@@ -59,7 +59,9 @@ def test_sim_command_prints_the_kpis_as_json() -> None:
 @pytest.mark.parametrize(("args", "message"), [
     (["--agvs", "0"], "--agvs must be 1..50 for site 'printing-factory', got 0"),
     (["--agvs", "99"], "--agvs must be 1..50"),
-    (["--hours", "-1"], "--hours must be a positive number"),
+    (["--duration", "-1"], "argument --duration: duration '-1' must be a positive time"),
+    (["--duration", "ten minutes"], "is not a time"),
+    (["--hours", "1"], "--hours is gone: write --duration"),
     (["no-such-site"], "no-such-site"),
 ])
 def test_sim_command_refuses_bad_input_in_one_line(args: list[str], message: str) -> None:

@@ -102,9 +102,9 @@ def test_live_stream_to_a_web_viewer_and_a_file(tmp_path: Path,
 
 @pytest.mark.parametrize(("argv", "message"), [
     (["viewer", "--save", "x.rrd", "--duration", "-1"],
-     "--duration must be a positive number of seconds"),
+     "argument --duration: duration '-1' must be a positive time"),
     (["viewer", "--save", "x.rrd", "--period", "0"],
-     "--period must be a positive number of seconds"),
+     "argument --period: duration '0' must be a positive time"),
     (["viewer", "--save", "/no/such/dir/live.rrd"], "--save /no/such/dir/live.rrd: its directory"),
     (["viewer", "no-such-site", "--save", "x.rrd"], "no-such-site"),
     (["viewer", "--rrd", "/no/such.rrd", "--web"], "no such recording file"),

@@ -211,7 +211,7 @@ def test_same_seed_same_recording_content(run: Run, tmp_path: Path) -> None:
 
 def test_sim_command_records(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     path = tmp_path / "cli.rrd"
-    assert main(["sim", "--agvs", "2", "--hours", "0.01", "--record", str(path),
+    assert main(["sim", "--agvs", "2", "--duration", "36s", "--record", str(path),
                  "--record-every", "5", "--json"]) == 0
     assert capsys.readouterr().out.startswith("{")
     rec = read_rrd(path)
@@ -220,7 +220,7 @@ def test_sim_command_records(tmp_path: Path, capsys: pytest.CaptureFixture[str])
     assert set(rec.agv_positions(360)) == {"agv01", "agv02"}
     # the command's recording is the run's: the same content as recorded in process
     again = tmp_path / "again.rrd"
-    assert main(["sim", "--agvs", "2", "--hours", "0.01", "--record", str(again),
+    assert main(["sim", "--agvs", "2", "--duration", "36s", "--record", str(again),
                  "--record-every", "5", "--json"]) == 0
     assert read_rrd(again).content() == rec.content()
     assert read_rrd(again).recording_id == rec.recording_id
@@ -232,6 +232,6 @@ def test_sim_command_records(tmp_path: Path, capsys: pytest.CaptureFixture[str])
 ])
 def test_sim_command_refuses_bad_record_options(args: list[str], message: str,
                                                 capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["sim", "--agvs", "1", "--hours", "0.001", *args]) == 1
+    assert main(["sim", "--agvs", "1", "--duration", "3.6s", *args]) == 1
     err = capsys.readouterr().err
     assert err.startswith("agvfleet sim: ") and message in err
