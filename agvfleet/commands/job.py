@@ -4,10 +4,13 @@
     agvfleet job status j-000001
     agvfleet job cancel j-000001 --reason "press down"
     agvfleet job list --state QUEUED --state ASSIGNED --json
+    agvfleet job list ~/plant/mine.yaml          # the dispatcher of the site in that file
 
-Each is one zenoh query to ``fleet/{site}/jobs/...``. A refusal prints the dispatcher's
-reason with its code (``unknown_station``, ``not_cancellable``...) and exits with status 1;
-so does a dispatcher that does not answer, with what to check.
+Each is one zenoh query to ``fleet/{site}/jobs/...``, where the site is the one named by
+the SITE argument or ``--site``: a site file (its ``name:`` is used) or a site's name. A
+refusal prints the dispatcher's reason with its code (``unknown_station``,
+``not_cancellable``...) and exits with status 1; so does a dispatcher that does not answer,
+with what to check, and a router that does not answer within 2 s, naming its endpoint.
 """
 
 from __future__ import annotations
@@ -16,8 +19,8 @@ import argparse
 import os
 from typing import Any
 
-from agvfleet.cli import UserError
-from agvfleet.commands.options import add_connection_arguments
+from agvfleet.cli import DefaultsHelpFormatter, UserError
+from agvfleet.commands.options import add_connection_arguments, site_name
 from fleet.jobs import JobState
 from fleet.kinds import JobKind
 from fleet.protocol import (
@@ -43,6 +46,8 @@ __all__ = ["register", "run"]
 
 # Bound of one query, s.
 _TIMEOUT_S = 5.0
+# Bound on reaching the router, s: a person waits at the terminal.
+_CONNECT_S = 2.0
 
 
 def register(sub: Any) -> None:
@@ -52,19 +57,29 @@ def register(sub: Any) -> None:
     actions = p.add_subparsers(dest="action", metavar="ACTION", required=True)
 
     def common(q: argparse.ArgumentParser) -> None:
+        q.add_argument("site_arg", nargs="?", default=None, metavar="SITE",
+                       help="the site: a site file (its name is read from it) or a site's "
+                            "name (default: --site)")
         q.add_argument("--site", default=os.environ.get("AGVFLEET_SITE", "printing-factory"),
-                       help="the site's name (default: $AGVFLEET_SITE or printing-factory)")
+                       help="the same as SITE (default: $AGVFLEET_SITE or printing-factory)")
         q.add_argument("--json", action="store_true", help="print the reply as JSON")
         add_connection_arguments(q)
         q.set_defaults(func=run)
 
-    s = actions.add_parser("submit", help="submit a transport job")
+    def action(name: str, text: str) -> argparse.ArgumentParser:
+        q: argparse.ArgumentParser = actions.add_parser(
+            name, help=text, description=text[0].upper() + text[1:] + ".",
+            formatter_class=DefaultsHelpFormatter)
+        return q
+
+    s = action("submit", "submit a transport job")
     s.add_argument("--pickup", required=True, help="pickup station name")
     s.add_argument("--dropoff", required=True, help="drop-off station name")
     s.add_argument("--mass", type=float, default=500.0, metavar="KG",
                    help="the load's mass in kg (default 500)")
     s.add_argument("--load-type", default="pallet", help="the load's type (default pallet)")
-    s.add_argument("--kind", choices=[k.value for k in JobKind], default=JobKind.GENERIC.value)
+    s.add_argument("--kind", choices=[k.value for k in JobKind], default=JobKind.GENERIC.value,
+                   help="what the job is for")
     s.add_argument("--priority", type=int, default=0, help="0 (routine) to 1000")
     s.add_argument("--client-id", default=None, help="idempotency key: resubmitting is safe")
     s.add_argument("--release", type=float, default=0.0, metavar="S",
@@ -72,14 +87,14 @@ def register(sub: Any) -> None:
     s.add_argument("--deadline", type=float, default=None, metavar="S",
                    help="deadline, site seconds")
     common(s)
-    st = actions.add_parser("status", help="one job's state")
+    st = action("status", "one job's state")
     st.add_argument("job_id")
     common(st)
-    c = actions.add_parser("cancel", help="cancel a job not yet picked up")
+    c = action("cancel", "cancel a job not yet picked up")
     c.add_argument("job_id")
-    c.add_argument("--reason", default=None)
+    c.add_argument("--reason", default=None, help="why, for the job's record")
     common(c)
-    ls = actions.add_parser("list", help="list jobs, oldest first")
+    ls = action("list", "list jobs, oldest first")
     ls.add_argument("--state", action="append", choices=[j.value for j in JobState],
                     help="only jobs in this state (repeatable)")
     ls.add_argument("--agv", default=None, help="only jobs of this AGV")
@@ -89,7 +104,7 @@ def register(sub: Any) -> None:
 
 def _request(args: argparse.Namespace) -> tuple[str, bytes | None, type[Any]]:
     """The selector, payload and reply model of the action; UserError for bad input."""
-    site = args.site
+    site = _site(args)
     try:
         if args.action == "submit":
             load = {"mass_kg": args.mass, "type": args.load_type}
@@ -108,6 +123,11 @@ def _request(args: argparse.Namespace) -> tuple[str, bytes | None, type[Any]]:
         return jobs_list_key(site), listing.to_json(), JobListReply
     except (ValueError, ProtocolError) as exc:
         raise UserError(_first_line(exc)) from None
+
+
+def _site(args: argparse.Namespace) -> str:
+    """The name of the site the SITE argument (else ``--site``) gives."""
+    return site_name(args.site_arg if args.site_arg is not None else args.site)
 
 
 def _first_line(exc: Exception) -> str:
@@ -133,7 +153,7 @@ def run(args: argparse.Namespace) -> int:
     """One query; prints the result, exit status 1 on a refusal or no answer."""
     selector, payload, model = _request(args)
     with node_session(connect=args.connect, config_file=args.config, name="job",
-                      allow_remote=args.allow_remote) as session:
+                      allow_remote=args.allow_remote, connect_timeout_s=_CONNECT_S) as session:
         try:
             reply = query_json(session, selector, model, request=payload, timeout_s=_TIMEOUT_S,
                                service="the dispatcher")

@@ -5,13 +5,16 @@ from __future__ import annotations
 
 import argparse
 import os
+from pathlib import Path
+
+import yaml
 
 from agvfleet.cli import UserError
 from fleet.site import Site
 from fleet.transport import DEFAULT_ENDPOINT
 
 __all__ = ["DEFAULT_FLEET_MAX", "add_connection_arguments", "agvs_argument", "check_agvs",
-           "fleet_size", "removed_option", "site_argument"]
+           "fleet_size", "removed_option", "site_argument", "site_name"]
 
 # --agvs not given: the site's AGVs, but no more than this many.
 DEFAULT_FLEET_MAX = 8
@@ -23,6 +26,26 @@ def site_argument(parser: argparse.ArgumentParser) -> None:
                                                                   "printing-factory"),
                         help="a site file or a bundled site name (default: $AGVFLEET_SITE "
                              "or printing-factory)")
+
+
+def site_name(site: str) -> str:
+    """The name of the site a site file describes (its ``name:``), or ``site`` itself when it
+    is a name (of a site running anywhere, bundled or not); UserError for a file that is
+    missing or names no site."""
+    path = Path(site)
+    if path.is_file():
+        try:
+            data = yaml.safe_load(path.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
+            raise UserError(f"{site}: cannot read the site file: "
+                            f"{str(exc).splitlines()[0]}") from None
+        name = data.get("name") if isinstance(data, dict) else None
+        if not isinstance(name, str) or not name:
+            raise UserError(f"{site}: the site file has no name: (the site's name)")
+        return name
+    if "/" in site or path.suffix.lower() in (".yaml", ".yml"):
+        raise UserError(f"{site}: no such site file")
+    return site
 
 
 def add_connection_arguments(parser: argparse.ArgumentParser) -> None:

@@ -21,6 +21,7 @@ from types import FrameType
 import zenoh
 
 from fleet.transport import (
+    DEFAULT_CONNECT_TIMEOUT_S,
     DEFAULT_ENDPOINT,
     load_config_file,
     make_config,
@@ -57,20 +58,26 @@ def stop_on_signals(name: str) -> Iterator[threading.Event]:
 
 
 def node_config(*, connect: Sequence[str] | None, config_file: str | None,
-                allow_remote: bool = False) -> zenoh.Config:
+                allow_remote: bool = False,
+                connect_timeout_s: float = DEFAULT_CONNECT_TIMEOUT_S) -> zenoh.Config:
     """A client configuration: the json5 file (``deploy/*.json5``) if given, else the default
-    one; ``connect`` replaces the endpoints (default ``tcp/127.0.0.1:7447``)."""
+    one; ``connect`` replaces the endpoints (default ``tcp/127.0.0.1:7447``).
+    ``connect_timeout_s``: how long opening waits for the router, s (the file's own setting
+    when a file is given)."""
     if config_file:
         return load_config_file(config_file, connect=connect, allow_remote=allow_remote)
     return make_config(connect=list(connect) if connect else [DEFAULT_ENDPOINT],
-                       allow_remote=allow_remote)
+                       allow_remote=allow_remote, connect_timeout_s=connect_timeout_s)
 
 
 @contextlib.contextmanager
 def node_session(*, connect: Sequence[str] | None, config_file: str | None, name: str,
-                 allow_remote: bool = False) -> Iterator[zenoh.Session]:
-    """A zenoh client session connected to its router (waited for, bounded)."""
-    config = node_config(connect=connect, config_file=config_file, allow_remote=allow_remote)
+                 allow_remote: bool = False,
+                 connect_timeout_s: float = DEFAULT_CONNECT_TIMEOUT_S) -> Iterator[zenoh.Session]:
+    """A zenoh client session connected to its router (waited for, bounded);
+    ``connect_timeout_s`` bounds reaching the router, s (see :func:`node_config`)."""
+    config = node_config(connect=connect, config_file=config_file, allow_remote=allow_remote,
+                         connect_timeout_s=connect_timeout_s)
     with open_session(config, name=name) as session:
         wait_for_router(session, timeout_s=ROUTER_WAIT_S)
         yield session

@@ -88,9 +88,9 @@ def diagnose_open_failure(config: zenoh.Config, exc: Exception) -> TransportErro
     names = ", ".join(e.text for e in endpoints) or "(no connect endpoint)"
     reachable = [e for e in endpoints if _tcp_reachable(e)]
     if not reachable:
-        return ConnectError(
-            f"no zenoh router answers at {names}: is `agvfleet router` running there? ({exc})"
-        )
+        # zenoh's own text adds only its source location to this
+        return ConnectError(f"no zenoh router answers at {names}: is `agvfleet router` "
+                            "running there?")
     target = reachable[0]
     if target.protocol == "tls":
         problem = _tls_problem(target, config)
