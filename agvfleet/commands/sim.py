@@ -22,6 +22,7 @@ from agvfleet.cli import UserError
 from agvfleet.commands.durations import duration_arg
 from agvfleet.commands.options import agvs_argument, fleet_size, removed_option, site_argument
 from fleet.dispatch.assignment import Policy
+from fleet.dispatch.store import JobStore
 from fleet.site import load_site
 from fleet.viewer.entities import recording_id_for
 from fleet.viewer.rerun_log import FleetRecorder
@@ -62,6 +63,8 @@ def run(args: argparse.Namespace) -> int:
     """Run the simulation; exit status 0 when it ran (the KPIs say how well)."""
     if args.record_every < 1:
         raise UserError(f"--record-every must be at least 1 tick, got {args.record_every}")
+    if args.store is not None:
+        _check_fresh_store(args.store)
     site = load_site(args.site)
     if args.demand_scale is not None:
         site = site.with_demand_scale(args.demand_scale)
@@ -96,6 +99,21 @@ def run(args: argparse.Namespace) -> int:
     else:
         print(format_kpis(kpis))
     return 0
+
+
+def _check_fresh_store(path: Path) -> None:
+    """Refuse a store that holds jobs: a run starts from an empty one, and another run's
+    jobs would meet this run's under the same ids and times."""
+    if not path.exists():
+        return
+    store = JobStore(path)
+    try:
+        held = sum(store.counts().values())
+    finally:
+        store.close()
+    if held:
+        raise UserError(f"--store {path} holds another run's jobs ({held}); a run needs a "
+                        "store of its own: give a new file, or delete this one")
 
 
 class _Progress:
