@@ -20,7 +20,7 @@ from fleet.transport.errors import TransportError
 from planner.errors import PlannerError
 
 __all__ = ["COMMANDS", "INTERRUPTED", "PIPE_CLOSED", "CommandParser", "DefaultsHelpFormatter",
-           "UserError", "build_parser", "main", "version"]
+           "RawDescriptionDefaultsHelpFormatter", "UserError", "build_parser", "main", "version"]
 
 # The exit status after Ctrl-C (128 + SIGINT), and after the reader of stdout went away
 # (128 + SIGPIPE), as a shell reports a process those signals ended.
@@ -78,6 +78,11 @@ class DefaultsHelpFormatter(argparse.HelpFormatter):
             return text
         shown = ",".join(map(str, default)) if isinstance(default, list | tuple) else default
         return f"{text} (default: {shown})" if text else f"default: {shown}"
+
+
+class RawDescriptionDefaultsHelpFormatter(DefaultsHelpFormatter,
+                                          argparse.RawDescriptionHelpFormatter):
+    """:class:`DefaultsHelpFormatter` that keeps the description's and epilog's own lines."""
 
 
 class _UsageError(UserError):

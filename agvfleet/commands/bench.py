@@ -10,7 +10,12 @@ import argparse
 import sys
 
 from agvfleet.bench import BENCHMARKS, find, load
-from agvfleet.cli import CommandParser, DefaultsHelpFormatter, UserError
+from agvfleet.cli import (
+    CommandParser,
+    DefaultsHelpFormatter,
+    RawDescriptionDefaultsHelpFormatter,
+    UserError,
+)
 
 __all__ = ["register", "run"]
 
@@ -23,7 +28,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         description="Run a benchmark; it prints its figures side by side with named peers, "
                     "from one run, and says whether its goals are met.",
         epilog=f"benchmarks:\n{listing}\n\n'agvfleet bench NAME --help' lists NAME's options.",
-        formatter_class=argparse.RawDescriptionHelpFormatter)
+        formatter_class=RawDescriptionDefaultsHelpFormatter)
     p.add_argument("name", metavar="NAME", choices=[b.name for b in BENCHMARKS],
                    help="one of: " + ", ".join(b.name for b in BENCHMARKS))
     p.add_argument("options", nargs=argparse.REMAINDER, metavar="...",
