@@ -106,10 +106,13 @@ class RunConfig:
 
 @dataclass(frozen=True)
 class RunResult:
-    """A finished run: the KPIs and a digest of every AGV's trajectory (sha256 hex)."""
+    """A finished run: the KPIs and a digest of every AGV's trajectory (sha256 hex);
+    ``partial`` when it was stopped before its end (the KPIs are those of the site time
+    simulated until then)."""
 
     kpis: Kpis
     trajectory_digest: str
+    partial: bool = False
 
 
 class FleetRunner:
@@ -173,14 +176,17 @@ class FleetRunner:
     def run(self, *, progress: Callable[[float, float], None] | None = None,
             frames: Callable[[TelemetryFrame], None] | None = None,
             events: Callable[[StepResult, list[FleetEvent]], None] | None = None,
+            stop: Callable[[], bool] | None = None,
             ) -> RunResult:
         """Simulate ``hours``; ``progress(t, end)`` is called about once per simulated minute,
         ``frames`` receives a telemetry frame every ``frame_every`` ticks, ``events`` the
         dispatcher's events of each tick that has any, with that tick's result (while the
-        world is as they found it: a stuck AGV is where it stands)."""
+        world is as they found it: a stuck AGV is where it stands). ``stop()``, asked after
+        every tick, ends the run early when true: a partial result, up to that tick."""
         with self._stack:
             wall0 = time.perf_counter()
             end = self.config.hours * 3600.0
+            partial = False
             for result in self._ticks(end):
                 if events is not None:
                     fresh = self.dispatcher.take_events()
@@ -192,9 +198,13 @@ class FleetRunner:
                     frames(self._frame(result))
                 if progress is not None and result.tick % 600 == 0:
                     progress(result.t, end)
+                if stop is not None and stop():
+                    partial, end = True, result.t
+                    break
             wall = time.perf_counter() - wall0
             kpis = self._kpis(end, wall)
-            return RunResult(kpis=kpis, trajectory_digest=self.ledger.digest(kpis))
+            return RunResult(kpis=kpis, trajectory_digest=self.ledger.digest(kpis),
+                             partial=partial)
 
     def site_view(self) -> SiteView:
         """The static picture of the site, for a recorder."""

@@ -9,8 +9,11 @@ with a job and no progress for over 120 s), deadlocks resolved, yields, parking 
 abandoned, the closest AGVs and people came, throughput, lead time and utilisation; then
 every stuck event and contact with where it happened. With ``--out`` each shift's record
 is kept as JSON, and a campaign run again with the same folder runs only the shifts it
-lacks. Exit status 0 when it ran; with ``--check``, 3 when a fleet size missed the bar
-(any collision or stuck event, or a job unaccounted for).
+lacks. On a terminal a progress line shows the site time of the shifts done, their jobs
+done, the real-time factor and the time left. Ctrl-C stops the shifts under way and
+prints the table of the shifts finished (exit status 130; with ``--out`` they are kept, so
+the same command goes on from there). Exit status 0 when it ran; with ``--check``, 3 when a
+fleet size missed the bar (any collision or stuck event, or a job unaccounted for).
 """
 
 from __future__ import annotations
@@ -19,16 +22,19 @@ import argparse
 import json
 import math
 import os
+import signal
 import sys
 import tempfile
+import threading
 from collections.abc import Mapping
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from pathlib import Path
 from typing import TextIO
 
-from agvfleet.cli import UserError
+from agvfleet.cli import INTERRUPTED, UserError
 from agvfleet.commands.durations import duration_arg, format_duration
 from agvfleet.commands.options import removed_option, site_argument
+from agvfleet.commands.progress import ProgressLine, first_interrupt
 from fleet.site import load_site
 from sim.campaign import (
     ShiftRecord,
@@ -44,6 +50,8 @@ __all__ = ["parse_seeds", "register", "run"]
 
 # the exit status of a campaign that ran and missed the bar (with --check)
 BAR_MISSED = 3
+# How often the campaign looks at Ctrl-C while it waits for a shift, wall s.
+_POLL_S = 0.2
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -117,7 +125,8 @@ def run(args: argparse.Namespace) -> int:
     seeds = parse_seeds(args.seeds)
     specs = [ShiftSpec(args.site, n, s, hours, not args.no_coordination,
                        args.demand_scale) for n in sizes for s in seeds]
-    with tempfile.TemporaryDirectory(prefix="agvfleet-campaign-") as scratch:
+    with tempfile.TemporaryDirectory(prefix="agvfleet-campaign-") as scratch, \
+            first_interrupt() as stopped:
         folder = args.out if args.out is not None else Path(scratch)
         folder.mkdir(parents=True, exist_ok=True)
         records = {spec: load_shift(shift_path(folder, spec), spec) for spec in specs}
@@ -126,28 +135,69 @@ def run(args: argparse.Namespace) -> int:
               f"{format_duration(args.duration)} "
               f"({len(specs) - len(todo)} already in {folder}), {len(todo)} to run on "
               f"{min(args.workers, max(len(todo), 1))} workers", file=sys.stderr)
-        with ProcessPoolExecutor(max_workers=args.workers) as pool:
-            running: dict[Future[ShiftRecord], ShiftSpec] = {
-                pool.submit(run_shift, spec): spec for spec in todo}
-            while running:
-                done, _ = wait(running, return_when=FIRST_COMPLETED)
-                for future in done:
-                    spec = running.pop(future)
-                    record = future.result()
-                    _write(shift_path(folder, spec), record)
-                    records[spec] = record
-                    print(f"  {spec.agvs} AGVs seed {spec.seed}: "
-                          f"{record['kpis']['stuck_events']} stuck, "
-                          f"{record['kpis']['collisions']} collisions",
-                          file=sys.stderr)
+        line = ProgressLine.on_terminal(sys.stderr)
+        try:
+            _run_shifts(todo, args.workers, folder, records, line, stopped)
+        finally:
+            if line is not None:
+                line.close()
     finished = [r for spec in specs if (r := records[spec]) is not None]
+    if stopped.is_set():
+        kept = f"; kept in {folder}: run the same command to go on" if args.out else ""
+        print(f"agvfleet campaign: interrupted: {len(finished)} of {len(specs)} shifts "
+              f"finished{kept}", file=sys.stderr)
     summaries = summarise(finished)
     _print_table(site.name, args, summaries, sys.stdout)
     _print_scenes(finished, sys.stdout)
     if args.json:
         print(json.dumps(finished, sort_keys=True))
+    if stopped.is_set():
+        return INTERRUPTED
     missed = [n for n, s in summaries.items() if not s.meets_bar]
     return BAR_MISSED if args.check and missed else 0
+
+
+def _ignore_sigint() -> None:
+    """A worker's start: Ctrl-C is the campaign's to handle (the terminal sends it to every
+    process of the group); the campaign ends the workers itself."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _run_shifts(todo: list[ShiftSpec], workers: int, folder: Path,
+                records: dict[ShiftSpec, ShiftRecord | None], line: ProgressLine | None,
+                stopped: threading.Event) -> None:
+    """Run ``todo`` on ``workers`` processes, each record written to ``folder`` and put in
+    ``records`` as it comes; until all are done or ``stopped`` is set (then the shifts under
+    way are abandoned and their workers ended)."""
+    total_s = sum(spec.hours for spec in todo) * 3600.0
+    done_s, jobs = 0.0, 0
+    with ProcessPoolExecutor(max_workers=workers, initializer=_ignore_sigint) as pool:
+        running: dict[Future[ShiftRecord], ShiftSpec] = {
+            pool.submit(run_shift, spec): spec for spec in todo}
+        while running and not stopped.is_set():
+            done, _ = wait(running, timeout=_POLL_S, return_when=FIRST_COMPLETED)
+            for future in done:
+                spec = running.pop(future)
+                record = future.result()
+                _write(shift_path(folder, spec), record)
+                records[spec] = record
+                text = (f"  {spec.agvs} AGVs seed {spec.seed}: "
+                        f"{record['kpis']['stuck_events']} stuck, "
+                        f"{record['kpis']['collisions']} collisions")
+                done_s += spec.hours * 3600.0
+                completed = record["kpis"]["jobs_completed"]
+                jobs += completed if isinstance(completed, int) else 0
+                if line is None:
+                    print(text, file=sys.stderr)
+                else:
+                    line.show(done_s, total_s, jobs,
+                              f"  {len(todo) - len(running)}/{len(todo)} shifts")
+                    line.above(text)
+        if running:
+            for future in running:
+                future.cancel()
+            for process in list(getattr(pool, "_processes", {}).values()):
+                process.terminate()
 
 
 def _write(path: Path, record: ShiftRecord) -> None:

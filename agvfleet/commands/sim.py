@@ -4,6 +4,11 @@
     agvfleet sim printing-factory --agvs 20 --duration 8h --seed 3 --json
     agvfleet sim --record run.rrd                  # also record for the Rerun viewer
 
+On a terminal, a progress line on stderr shows the site time done, jobs done, the real-time
+factor and the time left. Ctrl-C ends the run after its current tick and prints the KPIs of
+the site time simulated so far, marked partial (``"partial": true`` with ``--json``), with
+exit status 130; a second Ctrl-C stops at once.
+
 The command line is an edge of the system: it may import the simulator, which
 the dispatcher's own modules never do.
 """
@@ -12,21 +17,21 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
-import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import TextIO
 
-from agvfleet.cli import UserError
-from agvfleet.commands.durations import duration_arg
+from agvfleet.cli import INTERRUPTED, UserError
+from agvfleet.commands.durations import duration_arg, format_duration
 from agvfleet.commands.options import agvs_argument, fleet_size, removed_option, site_argument
+from agvfleet.commands.progress import ProgressLine, first_interrupt
 from fleet.dispatch.assignment import Policy
 from fleet.dispatch.store import JobStore
-from fleet.site import load_site
+from fleet.jobs import JobState
+from fleet.site import Site, load_site
 from fleet.viewer.entities import recording_id_for
 from fleet.viewer.rerun_log import FleetRecorder
-from sim.runner import FleetRunner, RunConfig
+from sim.runner import FleetRunner, RunConfig, RunResult
 
 __all__ = ["format_kpis", "register", "run"]
 
@@ -74,7 +79,36 @@ def run(args: argparse.Namespace) -> int:
                        policy=Policy(args.policy), store_path=args.store,
                        coordination=not args.no_coordination, frame_every=args.record_every)
     runner = FleetRunner(site, config)
-    progress = _Progress(sys.stderr) if sys.stderr.isatty() and not args.json else None
+    line = ProgressLine.on_terminal(sys.stderr)
+
+    def progress(t: float, end: float) -> None:
+        if line is not None:
+            line.show(t, end, runner.store.counts().get(JobState.DONE, 0))
+
+    with first_interrupt() as stopped:
+        try:
+            result = _run(args, runner, site, progress if line is not None else None,
+                          stopped.is_set, agvs, hours)
+        finally:
+            if line is not None:
+                line.close()
+    kpis = result.kpis.as_dict()
+    if result.partial:
+        kpis["partial"] = True
+        print(f"agvfleet sim: interrupted at {format_duration(round(result.kpis.sim_seconds))} "
+              f"of {format_duration(args.duration)}: the KPIs so far (partial)",
+              file=sys.stderr)
+    if args.json:
+        kpis["trajectory_digest"] = result.trajectory_digest
+        print(json.dumps(kpis, sort_keys=True))
+    else:
+        print(format_kpis(kpis))
+    return INTERRUPTED if result.partial else 0
+
+
+def _run(args: argparse.Namespace, runner: FleetRunner, site: Site,
+         progress: Callable[[float, float], None] | None, stop: Callable[[], bool], agvs: int,
+         hours: float) -> RunResult:
     if args.record is not None:
         # One id per scenario and seed: the same run is the same recording, another run
         # of the site (more AGVs, another policy) is not merged with it in the viewer.
@@ -85,20 +119,10 @@ def run(args: argparse.Namespace) -> int:
             with FleetRecorder(save=args.record, name=f"{site.name} seed {args.seed}",
                                recording_id=recording_id_for(args.seed, scenario)) as recorder:
                 recorder.log_site(runner.site_view())
-                result = runner.run(progress=progress, frames=recorder.log_frame)
+                return runner.run(progress=progress, frames=recorder.log_frame, stop=stop)
         finally:
             runner.close()   # run() closes its store itself; a refused sink must too
-    else:
-        result = runner.run(progress=progress)
-    if progress is not None:
-        progress.done()
-    kpis = result.kpis.as_dict()
-    if args.json:
-        kpis["trajectory_digest"] = result.trajectory_digest
-        print(json.dumps(kpis, sort_keys=True))
-    else:
-        print(format_kpis(kpis))
-    return 0
+    return runner.run(progress=progress, stop=stop)
 
 
 def _check_fresh_store(path: Path) -> None:
@@ -116,28 +140,6 @@ def _check_fresh_store(path: Path) -> None:
                         "store of its own: give a new file, or delete this one")
 
 
-class _Progress:
-    """A one-line progress bar on a terminal: simulated time, real-time factor."""
-
-    def __init__(self, stream: TextIO) -> None:
-        self.stream = stream
-        self.start = time.perf_counter()
-
-    def __call__(self, t: float, end: float) -> None:
-        frac = min(t / end, 1.0) if end > 0 else 1.0
-        wall = time.perf_counter() - self.start
-        bar = "#" * int(30 * frac)
-        rtf = t / wall if wall > 0 else 0.0
-        eta = (end - t) / rtf if rtf > 0 else math.inf
-        self.stream.write(f"\r[{bar:<30}] {t / 3600:5.2f}/{end / 3600:.2f} h  "
-                          f"{rtf:6.1f}x real time  eta {eta:5.0f} s ")
-        self.stream.flush()
-
-    def done(self) -> None:
-        self.stream.write("\n")
-        self.stream.flush()
-
-
 def format_kpis(k: dict[str, object]) -> str:
     """The KPI table for a terminal."""
     def num(key: str, fmt: str = "{:.1f}") -> str:
@@ -146,7 +148,9 @@ def format_kpis(k: dict[str, object]) -> str:
 
     kinds = k.get("collisions_by_kind") or {}
     assert isinstance(kinds, dict)
-    rows = [
+    rows = [("PARTIAL", "stopped before its end: the KPIs of the site time simulated")] \
+        if k.get("partial") else []
+    rows += [
         ("site", f"{k['site']} ({k['agvs']} AGVs, seed {k['seed']}, {k['policy']}, "
                  f"coordination {'on' if k['coordination'] else 'off'})"),
         ("simulated", f"{num('sim_seconds', '{:.0f}')} s in {num('wall_seconds')} s wall "
