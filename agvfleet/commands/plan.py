@@ -4,10 +4,13 @@
                   [--corners allow|strict] [--no-smooth] [--snap M] [--json]
     agvfleet scen FILE.scen [--method astar|improved] [--corners strict] [--json]
 
-X,Y are cells (column, row) as MovingAI writes them (row 0 is a MovingAI
-map's top line, a ROS map's bottom row). ``plan`` exits 1 with one line on
-stderr when there is no path or the input is bad (with ``--json`` it also
-prints ``{"found": false, ...}``). ``scen`` plans every row without
+On a map with a resolution (ROS map_server YAML, agvfleet grid YAML) X,Y are
+metres in the map's frame, and so are the waypoints printed; on a MovingAI
+``.map`` (no resolution: its cells are the unit) X,Y are cells (column, row)
+as MovingAI writes them, row 0 the map's top line. The output says which
+(``"units": "m"`` or ``"cells"``). ``plan`` exits 1 with one line on stderr
+when there is no path or the input is bad (with ``--json`` it also prints
+``{"found": false, ...}``). ``scen`` plans every row without
 smoothing, on the map named in the row beside the ``.scen`` file, and
 compares with the optimal lengths; ``total_time_s`` counts planning only.
 """
@@ -32,8 +35,8 @@ from planner.grid import GridMap
 from planner.maps import load_map
 from planner.scenarios import Scenario, ScenarioRow, load_scenario
 
-__all__ = ["MATCH_TOLERANCE", "ScenSummary", "parse_cell", "register", "run_plan", "run_scen",
-           "run_scenario"]
+__all__ = ["MATCH_TOLERANCE", "ScenSummary", "in_cells", "parse_cell", "parse_point",
+           "register", "run_plan", "run_scen", "run_scenario"]
 
 #: relative error under which a length matches the .scen optimum (the files round it)
 MATCH_TOLERANCE = 1e-5
@@ -48,6 +51,32 @@ def parse_cell(text: str) -> tuple[int, int]:
         return (int(parts[0]), int(parts[1]))
     except ValueError:
         raise UserError(f"a cell is X,Y with two integers, got {text!r}") from None
+
+
+def parse_point(text: str) -> tuple[float, float]:
+    """``"X,Y"`` -> (x, y) metres; raises UserError naming the bad text."""
+    parts = text.replace(" ", "").split(",")
+    try:
+        if len(parts) != 2:
+            raise ValueError
+        x, y = float(parts[0]), float(parts[1])
+        if not (math.isfinite(x) and math.isfinite(y)):
+            raise ValueError
+        return (x, y)
+    except ValueError:
+        raise UserError(f"a point is X,Y with two numbers (metres), got {text!r}") from None
+
+
+def in_cells(path: Path) -> bool:
+    """Whether the map at ``path`` is a MovingAI map (cells are its unit; every other format
+    has a resolution in metres)."""
+    if path.suffix.lower() == ".map":
+        return True
+    try:
+        with path.open("rb") as f:
+            return f.read(64).lstrip().startswith(b"type ")
+    except OSError:
+        return False          # the loader names the problem
 
 
 def _add_search_options(p: argparse.ArgumentParser, *, corners_default: str) -> None:
@@ -69,13 +98,17 @@ def _add_search_options(p: argparse.ArgumentParser, *, corners_default: str) -> 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add the ``plan`` and ``scen`` sub-commands."""
     p = sub.add_parser("plan",
-                       description="Plan a path between two cells of a map (MovingAI .map, "
+                       description="Plan a path between two points of a map (MovingAI .map, "
                                    "ROS map_server YAML or agvfleet grid YAML): search, "
-                                   "smooth, measure.")
+                                   "smooth, measure. X,Y are metres in the map's frame on a "
+                                   "map with a resolution (the YAML formats), cells (column, "
+                                   "row) on a MovingAI map.")
     p.add_argument("map", type=Path, metavar="MAP")
-    # parsed in run_plan, so that a bad cell is a one-line error with exit status 1
-    p.add_argument("--start", required=True, metavar="X,Y")
-    p.add_argument("--goal", required=True, metavar="X,Y")
+    # parsed in run_plan, so that a bad point is a one-line error with exit status 1
+    p.add_argument("--start", required=True, metavar="X,Y",
+                   help="where the path starts: metres, or cells on a MovingAI map")
+    p.add_argument("--goal", required=True, metavar="X,Y",
+                   help="where the path ends: metres, or cells on a MovingAI map")
     _add_search_options(p, corners_default="strict")
     p.add_argument("--no-smooth", action="store_true",
                    help="return the search's cells as waypoints")
@@ -102,8 +135,21 @@ def run_plan(args: argparse.Namespace) -> int:
     """Plan one path and print it (``--json``) or a short summary."""
     if args.snap < 0 or not math.isfinite(args.snap):
         raise UserError(f"--snap must be >= 0 metres, got {args.snap}")
-    start, goal = parse_cell(args.start), parse_cell(args.goal)
+    cells = in_cells(args.map)
+    if cells:
+        start, goal = parse_cell(args.start), parse_cell(args.goal)
+    else:
+        start_m, goal_m = parse_point(args.start), parse_point(args.goal)
     grid = load_map(args.map)
+    if not cells:
+        start, goal = grid.world_to_cell(*start_m), grid.world_to_cell(*goal_m)
+    units = "cells" if cells else "m"
+
+    def point(cell: tuple[int, int]) -> list[float]:
+        """A cell as the user's unit: itself on a MovingAI map, its centre's metres else."""
+        if cells:
+            return [float(cell[0]), float(cell[1])]
+        return [float(v) for v in grid.cell_to_world(*cell)]
     warm_up()          # so that time_ms is the plan's, not the JIT cache's
     try:
         plan = plan_path(grid, start, goal, method=args.method,
@@ -113,8 +159,10 @@ def run_plan(args: argparse.Namespace) -> int:
                          time_budget_s=args.time_budget)
     except (NoPathError, SearchLimitError) as exc:
         if args.json:
-            print(json.dumps({"found": False, "map": str(args.map), "start": list(start),
-                              "goal": list(goal), "error": str(exc)}))
+            print(json.dumps({"found": False, "map": str(args.map), "units": units,
+                              "start": point(start), "goal": point(goal),
+                              "start_cell": list(start), "goal_cell": list(goal),
+                              "error": str(exc)}))
         print(f"agvfleet plan: {exc}", file=sys.stderr)
         return 1
     m = plan.metrics
@@ -126,12 +174,16 @@ def run_plan(args: argparse.Namespace) -> int:
         "resolution_m": grid.resolution,
         "method": args.method,
         "corners": args.corners,
-        "start": list(plan.start),
-        "goal": list(plan.goal),
+        "units": units,
+        "start": point(plan.start),
+        "goal": point(plan.goal),
+        "start_cell": list(plan.start),
+        "goal_cell": list(plan.goal),
         "length_m": m.length_m,
         "search_length_m": plan.search_cost_m,
         "cells": plan.cells.tolist(),
-        "waypoints": plan.waypoints.tolist(),
+        "waypoints": (plan.waypoints if cells
+                      else grid.cells_to_world(plan.waypoints)).tolist(),
         "expanded": plan.expanded,
         "time_ms": plan.time_s * 1e3,
         "search_time_ms": plan.search_time_s * 1e3,
@@ -142,13 +194,22 @@ def run_plan(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(record))
         return 0
+
+    def shown(cell: tuple[int, int]) -> str:
+        x, y = point(cell)
+        return f"({x:g}, {y:g})" if cells else f"({x:.2f}, {y:.2f})"
+
+    unit = "cells" if cells else "m"   # a MovingAI cell is the unit of its lengths too
+    frame = ("cells (column, row), a MovingAI map" if cells
+             else f"metres in the map frame, {grid.resolution:g} m cells")
     snapped = ("" if (plan.start, plan.goal) == (start, goal)
-               else f" (snapped to {plan.start} -> {plan.goal})")
-    print(f"{args.map.name}: {args.method} A*, corners {args.corners}{snapped}\n"
-          f"  length {m.length_m:.3f} m over {len(plan.waypoints)} waypoints "
-          f"(search path {plan.search_cost_m:.3f} m, {len(plan.cells)} cells)\n"
+               else f" (snapped to {shown(plan.start)} -> {shown(plan.goal)})")
+    print(f"{args.map.name}: {args.method} A*, corners {args.corners}; points in {frame}\n"
+          f"  {shown(start)} -> {shown(goal)}{snapped}\n"
+          f"  length {m.length_m:.3f} {unit} over {len(plan.waypoints)} waypoints "
+          f"(search path {plan.search_cost_m:.3f} {unit}, {len(plan.cells)} cells)\n"
           f"  {plan.expanded} nodes expanded in {plan.time_s * 1e3:.2f} ms\n"
-          f"  min clearance {m.min_clearance_m:.3f} m, {m.turns} turns, "
+          f"  min clearance {m.min_clearance_m:.3f} {unit}, {m.turns} turns, "
           f"{math.degrees(m.total_turn_rad):.1f} deg turned")
     return 0
 

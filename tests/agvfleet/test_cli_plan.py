@@ -50,10 +50,43 @@ def test_plan_smoothed_is_never_longer(capsys: pytest.CaptureFixture[str],
 def test_plan_human_summary_on_a_ros_map(capsys: pytest.CaptureFixture[str],
                                          data_dir: Path) -> None:
     ros = str(data_dir / "ros-maps" / "aws-small-warehouse" / "map_rotated.yaml")
-    status, out, _ = _run(capsys, "plan", ros, "--start", "150,200", "--goal", "160,260",
+    status, out, _ = _run(capsys, "plan", ros, "--start", "0.5,-0.5", "--goal", "1,2.5",
                           "--snap", "0.5")
     assert status == 0
     assert "map_rotated.yaml" in out and "nodes expanded" in out and "clearance" in out
+    assert "points in metres in the map frame, 0.05 m cells" in out
+    assert "(0.53, -0.47) -> (1.03, 2.53)" in out and " m over " in out
+
+
+def test_plan_on_a_map_with_a_resolution_is_in_metres(capsys: pytest.CaptureFixture[str],
+                                                      data_dir: Path) -> None:
+    ros = str(data_dir / "ros-maps" / "aws-small-warehouse" / "map_rotated.yaml")
+    status, out, _ = _run(capsys, "plan", ros, "--start", "0.5,-0.5", "--goal", "1,2.5",
+                          "--json")
+    assert status == 0
+    rec = json.loads(out)
+    # origin (-7, -10.5) m, 0.05 m cells: the cells holding those points, and their centres
+    assert rec["units"] == "m" and rec["resolution_m"] == 0.05
+    assert rec["start_cell"] == [150, 200] and rec["goal_cell"] == [160, 260]
+    assert rec["start"] == pytest.approx([0.525, -0.475])
+    assert rec["goal"] == pytest.approx([1.025, 2.525])
+    assert rec["waypoints"][0] == pytest.approx(rec["start"])
+    assert rec["waypoints"][-1] == pytest.approx(rec["goal"])
+    assert rec["cells"][0] == [150, 200]
+    status, _, err = _run(capsys, "plan", ros, "--start", "0.5", "--goal", "1,2.5")
+    assert status == 1 and err.count("\n") == 1 and "two numbers (metres)" in err
+
+
+def test_plan_on_a_movingai_map_is_in_cells(capsys: pytest.CaptureFixture[str],
+                                            data_dir: Path) -> None:
+    arena = str(data_dir / "movingai" / "arena.map")
+    _, out, _ = _run(capsys, "plan", arena, "--start", "2,6", "--goal", "44,40", "--json")
+    rec = json.loads(out)
+    assert rec["units"] == "cells" and rec["start"] == [2.0, 6.0] == rec["waypoints"][0]
+    _, out, _ = _run(capsys, "plan", arena, "--start", "2,6", "--goal", "44,40")
+    assert "points in cells (column, row), a MovingAI map" in out and " cells over " in out
+    status, _, err = _run(capsys, "plan", arena, "--start", "2.5,6", "--goal", "44,40")
+    assert status == 1 and "two integers" in err
 
 
 def test_plan_errors_exit_1_with_one_line(capsys: pytest.CaptureFixture[str],
