@@ -51,8 +51,10 @@ from fleet.kinds import JobKind
 
 __all__ = [
     "ASSIGNABLE_STATES",
+    "DEFAULT_PRIORITY",
     "LOAD_MAY_BE_ON_BOARD",
     "OPEN_STATES",
+    "PRIORITY_MAX",
     "TERMINAL_STATES",
     "TRANSITIONS",
     "Job",
@@ -110,6 +112,10 @@ _PROGRESS: Final = (_S.QUEUED, _S.ASSIGNED, _S.TO_PICKUP, _S.PICKING, _S.TO_DROP
 _NEEDS_REASON: Final = frozenset({_S.FAILED, _S.RECOVERY})
 
 _Name = Annotated[str, Field(min_length=1, max_length=128)]
+# One priority scale for site files, the job API and the command line: 0..10, higher is more
+# urgent.
+PRIORITY_MAX = 10
+DEFAULT_PRIORITY = 5
 _Time = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
 
 
@@ -126,8 +132,9 @@ class JobSpec(BaseModel):
     """What a client asks for: everything about a job that it chooses.
 
     ``client_id`` is the client's idempotency key: a second submission with the
-    same key is the same job. ``priority`` runs from 0 (routine) to 1000, higher
-    is more urgent. ``release_time`` is when the load is ready (s of site time);
+    same key is the same job. ``priority`` runs from 0 to 10 (:data:`PRIORITY_MAX`),
+    higher is more urgent, :data:`DEFAULT_PRIORITY` when not given (the scale of the
+    site file's production plan). ``release_time`` is when the load is ready (s of site time);
     ``deadline`` (s, optional) is when it should be dropped.
     """
 
@@ -137,7 +144,7 @@ class JobSpec(BaseModel):
     kind: JobKind = JobKind.GENERIC
     pickup: _Name
     dropoff: _Name
-    priority: Annotated[int, Field(ge=0, le=1000)] = 0
+    priority: Annotated[int, Field(ge=0, le=PRIORITY_MAX)] = DEFAULT_PRIORITY
     release_time: _Time = 0.0
     deadline: _Time | None = None
     load: Load

@@ -34,10 +34,7 @@ from sim.kpi import Kpis, summarise_jobs
 from sim.production import JobRelease
 from sim.world import World, WorldState
 
-__all__ = ["PRIORITY_SCALE", "FleetLedger", "RunLabels", "release_spec", "traffic_extra"]
-
-PRIORITY_SCALE = 10
-"""Site priorities run 0..10, job priorities 0..1000: one site point is ten job points."""
+__all__ = ["FleetLedger", "RunLabels", "release_spec", "traffic_extra"]
 
 # KPI fields that differ from run to run of one seed: kept out of the digest.
 _WALL_FIELDS = ("wall_seconds", "real_time_factor")
@@ -58,7 +55,7 @@ def traffic_extra(counters: Mapping[str, int]) -> dict[str, float]:
 def release_spec(release: JobRelease) -> JobSpec:
     """The job a release of the production plan is submitted as."""
     return JobSpec(client_id=release.client_id, kind=release.kind, pickup=release.pickup,
-                   dropoff=release.dropoff, priority=release.priority * PRIORITY_SCALE,
+                   dropoff=release.dropoff, priority=release.priority,
                    release_time=release.release_t, deadline=release.deadline_t,
                    load=Load(mass_kg=release.mass_kg, type=str(release.kind)))
 

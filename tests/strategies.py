@@ -501,7 +501,7 @@ def job_submits(draw: st.DrawFn) -> JobSubmit:
         kind=draw(st.sampled_from(JobKind)),
         pickup=pickup,
         dropoff=dropoff,
-        priority=draw(st.integers(0, 1000)),
+        priority=draw(st.integers(0, 10)),
         release_time=release,
         deadline=deadline,
         load=JobLoad(

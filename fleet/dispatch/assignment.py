@@ -15,7 +15,7 @@ The cost of a feasible pair, in seconds::
     cost_ij = w.time * (finish_ij - now)                      # when the drop is done
             + w.lateness * max(0, finish_ij - deadline_j)      # expected lateness
             - bonus_j
-    bonus_j = w.priority * priority_j                          # 3 s per priority point
+    bonus_j = w.priority * priority_j                          # 30 s per priority point
             + w.urgency * clip(1 - slack_j / w.urgency_horizon_s, 0, 1)
             + w.age * (now - release_j)                        # waiting time: no starvation
 
@@ -156,7 +156,7 @@ class CostWeights:
 
     time: float = 1.0                 # per second until the drop is done
     lateness: float = 5.0             # per second after the deadline
-    priority: float = 3.0             # seconds per priority point
+    priority: float = 30.0            # seconds per priority point (0..10)
     urgency: float = 600.0            # seconds, for a job with no slack left
     urgency_horizon_s: float = 900.0  # slack beyond which a job is not urgent
     age: float = 0.1                  # per second since release

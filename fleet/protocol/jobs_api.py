@@ -142,12 +142,12 @@ def _one_of(result: object, error: ApiError | None, what: str) -> None:
 
 class JobSubmit(ApiModel, JobSpec):
     """A new job: ``client_id`` (idempotency key), ``kind``, ``pickup`` and ``dropoff``
-    station names, ``priority`` 0..1000, ``release_time`` and ``deadline`` (s of site
-    time), ``load`` (``mass_kg``, ``type``). Pickup and dropoff must differ; the deadline
-    must be after the release time. The dispatcher also refuses names holding a control or
-    format character (a newline, NUL, a bidirectional override: see :func:`unprintable`), a
-    release time too far ahead and a deadline already past
-    (:func:`fleet.dispatch.admission.check_submission`)."""
+    station names, ``priority`` 0..10 (higher is more urgent, default 5, the site file's
+    scale), ``release_time`` and ``deadline`` (s of site time), ``load`` (``mass_kg``,
+    ``type``). Pickup and dropoff must differ; the deadline must be after the release time.
+    The dispatcher also refuses names holding a control or format character (a newline,
+    NUL, a bidirectional override: see :func:`unprintable`), a release time too far ahead
+    and a deadline already past (:func:`fleet.dispatch.admission.check_submission`)."""
 
     message_type = "JobSubmit"
 

@@ -186,7 +186,7 @@ def test_forward_path_follows_the_progress_chain() -> None:
 @pytest.mark.parametrize(("field", "value", "message"), [
     ("dropoff", "roll-store", "same station"),
     ("deadline", 0.0, "not after release_time"),
-    ("priority", 1001, "less than or equal to 1000"),
+    ("priority", 11, "less than or equal to 10"),
     ("priority", -1, "greater than or equal to 0"),
     ("release_time", float("inf"), "finite"),
     ("pickup", "", "at least 1 character"),

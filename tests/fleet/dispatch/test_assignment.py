@@ -109,7 +109,7 @@ def test_hungarian_beats_greedy_where_greedy_is_myopic() -> None:
     # greedy gives the urgent job at x=16 to the nearest AGV (at 20), which strands
     # the AGV at 0 far from the other job at x=24; the optimum swaps them
     agvs = [agv("a", 20), agv("b", 0)]
-    jobs = [job("urgent", 16, 10, priority=50), job("other", 24, 30)]
+    jobs = [job("urgent", 16, 10, priority=5), job("other", 24, 30)]
     travel = hall()
     g = assign(agvs, jobs, travel, now=0.0, policy=Policy.GREEDY)
     h = assign(agvs, jobs, travel, now=0.0, policy="hungarian")
@@ -120,8 +120,8 @@ def test_hungarian_beats_greedy_where_greedy_is_myopic() -> None:
 
 def test_more_jobs_than_agvs_serves_the_most_valuable() -> None:
     agvs = [agv("a", 10)]
-    jobs = [job("low", 12, 20, priority=0), job("high", 12, 20, priority=100),
-            job("mid", 12, 20, priority=10)]
+    jobs = [job("low", 12, 20, priority=0), job("high", 12, 20, priority=10),
+            job("mid", 12, 20, priority=1)]
     result = assign(agvs, jobs, hall(), now=0.0)
     assert pairs(result.assignments) == {("a", "high")} and not result.unassignable
     # with equal priorities the tighter deadline wins
@@ -243,10 +243,10 @@ def test_hungarian_is_never_worse_than_greedy(case: tuple[list[AgvSnapshot],
 
 
 def test_open_job_view_of_a_stored_job_and_bad_rounds() -> None:
-    stored = Job.new("job-000007", spec(priority=40, deadline=600.0), at=0.0)
+    stored = Job.new("job-000007", spec(priority=4, deadline=600.0), at=0.0)
     cells = {"roll-store": (3, 4), "press-1-feed": (60, 4)}
     view = OpenJob.from_job(stored, cells)
-    assert view == OpenJob("job-000007", (3, 4), (60, 4), 850.0, 40, 0.0, 600.0)
+    assert view == OpenJob("job-000007", (3, 4), (60, 4), 850.0, 4, 0.0, 600.0)
     with pytest.raises(ValueError, match=r"duplicate AGV ids in one round: \['a'\]"):
         build_costs([agv("a", 1), agv("a", 2)], [view], hall(), now=0.0)
     with pytest.raises(ValueError, match=r"CostWeights\.lateness"):

@@ -75,7 +75,7 @@ def test_duplicate_client_id_is_stored_once(store: JobStore) -> None:
     assert again.job.state is S.ASSIGNED, "the duplicate reply shows the job as it is now"
     assert len(store.jobs()) == 1 and len(store.events()) == 2
     with pytest.raises(JobRejected) as info:
-        store.submit(spec(7, priority=99), at=6.0)
+        store.submit(spec(7, priority=9), at=6.0)
     assert info.value.code is RejectCode.CLIENT_ID_CONFLICT and first.job.id in info.value.reason
     # no client id: no idempotency, two jobs
     assert store.submit(spec(client_id=None), at=7.0).job.id != store.submit(

@@ -133,7 +133,7 @@ def test_replies_hold_a_result_or_an_error() -> None:
     [
         ({"pickup": "a", "dropoff": "a"}, "", "pickup and dropoff are the same station 'a'"),
         ({"deadline": 1.0, "release_time": 5.0}, "", "deadline 1.0 s is not after release_time"),
-        ({"priority": 1001}, "priority", "less than or equal to 1000"),
+        ({"priority": 11}, "priority", "less than or equal to 10"),
         ({"priority": "5"}, "priority", "valid integer (got '5')"),
         ({"priority": 2.5}, "priority", "valid integer"),
         ({"kind": "coffee"}, "kind", "got 'coffee'"),
