@@ -6,6 +6,11 @@
     agvfleet job list --state QUEUED --state ASSIGNED --json
     agvfleet job list ~/plant/mine.yaml          # the dispatcher of the site in that file
 
+Times are printed as ISO 8601 UTC (``2024-01-01T00:12:30.000Z``: site time 0 is
+:data:`fleet.protocol.SITE_EPOCH`), also with ``--json``, where the wire has site seconds;
+``--release`` and ``--deadline`` take such a time or site seconds. Priorities run 0..10,
+higher is more urgent (default 5), as in site files.
+
 Each is one zenoh query to ``fleet/{site}/jobs/...``, where the site is the one named by
 the SITE argument or ``--site``: a site file (its ``name:`` is used) or a site's name. A
 refusal prints the dispatcher's reason with its code (``unknown_station``,
@@ -16,14 +21,18 @@ with what to check, and a router that does not answer within 2 s, naming its end
 from __future__ import annotations
 
 import argparse
+import json
+import math
 import os
+from datetime import datetime
 from typing import Any
 
 from agvfleet.cli import DefaultsHelpFormatter, UserError
 from agvfleet.commands.options import add_connection_arguments, site_name
-from fleet.jobs import JobState
+from fleet.jobs import DEFAULT_PRIORITY, PRIORITY_MAX, JobState
 from fleet.kinds import JobKind
 from fleet.protocol import (
+    SITE_EPOCH,
     ApiError,
     JobCancel,
     JobCancelReply,
@@ -34,15 +43,17 @@ from fleet.protocol import (
     JobSubmit,
     JobSubmitReply,
     ProtocolError,
+    format_timestamp,
     job_key,
     jobs_cancel_key,
     jobs_list_key,
     jobs_submit_key,
+    site_timestamp,
 )
 from fleet.runtime.process import node_session
 from fleet.transport import QueryError, query_json
 
-__all__ = ["register", "run"]
+__all__ = ["iso_time", "register", "run"]
 
 # Bound of one query, s.
 _TIMEOUT_S = 5.0
@@ -80,12 +91,14 @@ def register(sub: Any) -> None:
     s.add_argument("--load-type", default="pallet", help="the load's type (default pallet)")
     s.add_argument("--kind", choices=[k.value for k in JobKind], default=JobKind.GENERIC.value,
                    help="what the job is for")
-    s.add_argument("--priority", type=int, default=0, help="0 (routine) to 1000")
+    s.add_argument("--priority", type=int, default=DEFAULT_PRIORITY, metavar="0..10",
+                   help=f"0 (routine) to {PRIORITY_MAX} (most urgent), as in site files")
     s.add_argument("--client-id", default=None, help="idempotency key: resubmitting is safe")
-    s.add_argument("--release", type=float, default=0.0, metavar="S",
-                   help="release time, site seconds (default 0: now)")
-    s.add_argument("--deadline", type=float, default=None, metavar="S",
-                   help="deadline, site seconds")
+    s.add_argument("--release", type=_site_time, default="0", metavar="TIME",
+                   help="when the load is ready: ISO 8601 UTC (2024-01-01T08:00:00Z) or site "
+                        "seconds (default 0: now)")
+    s.add_argument("--deadline", type=_site_time, default=None, metavar="TIME",
+                   help="when it should be dropped: ISO 8601 UTC or site seconds")
     common(s)
     st = action("status", "one job's state")
     st.add_argument("job_id")
@@ -100,6 +113,58 @@ def register(sub: Any) -> None:
     ls.add_argument("--agv", default=None, help="only jobs of this AGV")
     ls.add_argument("--limit", type=int, default=100, help="at most this many (1..1000)")
     common(ls)
+
+
+def _site_time(text: str) -> float:
+    """argparse ``type=``: an ISO 8601 UTC time or site seconds -> site seconds."""
+    try:
+        seconds = float(text)
+    except ValueError:
+        try:
+            when = datetime.fromisoformat(text.strip())
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"{text!r} is not a time: ISO 8601 UTC (2024-01-01T08:00:00Z) or site "
+                "seconds") from None
+        if when.tzinfo is None:
+            raise argparse.ArgumentTypeError(f"{text!r} has no time zone: end it with Z "
+                                             "(UTC)") from None
+        seconds = (when - SITE_EPOCH).total_seconds()
+    if not (math.isfinite(seconds) and seconds >= 0):
+        raise argparse.ArgumentTypeError(f"{text!r} is before site time 0 "
+                                         f"({iso_time(0.0)})")
+    return seconds
+
+
+def iso_time(seconds: float) -> str:
+    """Site time ``seconds`` as ISO 8601 UTC, milliseconds, 'Z'."""
+    return format_timestamp(site_timestamp(seconds))
+
+
+# the fields of a job (wire: site seconds) printed as ISO 8601 times
+_TIME_FIELDS = ("release_time", "deadline", "created_at", "updated_at")
+
+
+def _iso_job(job: dict[str, Any]) -> dict[str, Any]:
+    """A job's wire JSON with its times as ISO 8601 UTC."""
+    out = dict(job)
+    for name in _TIME_FIELDS:
+        if isinstance(out.get(name), int | float):
+            out[name] = iso_time(float(out[name]))
+    stamps = out.get("timestamps")
+    if isinstance(stamps, dict):
+        out["timestamps"] = {state: iso_time(float(t)) for state, t in stamps.items()}
+    return out
+
+
+def _iso_reply(reply: Any) -> str:
+    """The reply's JSON, each job's times as ISO 8601 UTC."""
+    data: dict[str, Any] = json.loads(reply.to_json())
+    if isinstance(data.get("job"), dict):
+        data["job"] = _iso_job(data["job"])
+    if isinstance(data.get("jobs"), list):
+        data["jobs"] = [_iso_job(j) for j in data["jobs"]]
+    return json.dumps(data)
 
 
 def _request(args: argparse.Namespace) -> tuple[str, bytes | None, type[Any]]:
@@ -145,8 +210,11 @@ def _first_line(exc: Exception) -> str:
 def _describe(job: JobStatus) -> str:
     agv = f" on {job.assigned_agv}" if job.assigned_agv else ""
     why = f" ({job.failure_reason})" if job.failure_reason else ""
+    due = f", due {iso_time(job.deadline)}" if job.deadline is not None else ""
     return (f"{job.id}  {job.state.value:<10} {job.pickup} -> {job.dropoff}  "
-            f"{job.load.mass_kg:g} kg{agv}{why}")
+            f"{job.load.mass_kg:g} kg  priority {job.priority}{agv}{why}  "
+            f"(released {iso_time(job.release_time)}{due}, {job.state.value.lower()} since "
+            f"{iso_time(job.timestamps.get(job.state, job.updated_at))})")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -160,7 +228,7 @@ def run(args: argparse.Namespace) -> int:
         except QueryError as exc:
             raise UserError(str(exc)) from None
     if args.json:
-        print(reply.to_json().decode())
+        print(_iso_reply(reply))
     error: ApiError | None = reply.error
     if error is not None:
         field = f" [{error.field}]" if error.field else ""

@@ -10,6 +10,7 @@ import os
 import shutil
 import subprocess
 from collections.abc import Iterator
+from datetime import UTC, datetime, timedelta
 from pathlib import Path
 from typing import Any
 
@@ -121,11 +122,24 @@ def test_job_finds_the_dispatcher_of_a_site_file(procs: ProcessPool, tmp_path: P
     for where in ([str(mine)], ["--site", str(mine)], ["mine"]):
         assert main(["job", "list", *where, "--connect", endpoint]) == 0
         assert capsys.readouterr().out.splitlines()[-1] == "0 of 0 job(s)"
+    due = (datetime.now(UTC) + timedelta(hours=1)).replace(microsecond=0)
+    due_text = due.strftime("%Y-%m-%dT%H:%M:%SZ")
     assert main(["job", "submit", str(mine), "--pickup", "RS3", "--dropoff", "CUT-in",
-                 "--connect", endpoint]) == 0
+                 "--priority", "8", "--deadline", due_text, "--connect", endpoint]) == 0
     job_id = capsys.readouterr().out.strip()
     assert main(["job", "status", job_id, str(mine), "--connect", endpoint]) == 0
-    assert capsys.readouterr().out.startswith(f"{job_id}  ")
+    line = capsys.readouterr().out.strip()
+    assert line.startswith(f"{job_id}  ") and "priority 8" in line
+    assert f"due {due_text[:-1]}.000Z" in line and "released 20" in line
+    # --json: the reply, its times as ISO 8601 UTC (the wire has site seconds)
+    assert main(["job", "status", job_id, str(mine), "--json", "--connect", endpoint]) == 0
+    job = json.loads(capsys.readouterr().out)["job"]
+    assert job["priority"] == 8 and job["deadline"] == f"{due_text[:-1]}.000Z"
+    for name in ("release_time", "created_at", "updated_at"):
+        assert datetime.fromisoformat(job[name]).tzinfo is not None, name
+    assert all(v.endswith("Z") for v in job["timestamps"].values())
+    assert main(["job", "list", "mine", "--json", "--connect", endpoint]) == 0
+    assert json.loads(capsys.readouterr().out)["jobs"][0]["deadline"] == job["deadline"]
     # the bundled site's name (the default) is another site: nobody answers for it
     assert main(["job", "list", "--connect", endpoint]) == 1
     assert "fleet/printing-factory/jobs" in _one_line(capsys.readouterr().err)
@@ -162,6 +176,16 @@ def test_a_closed_pipe_ends_quietly() -> None:
                                  "positive time"),
     (["campaign", "--minutes", "5"], "agvfleet: unrecognized arguments: --minutes"),
     (["job", "list", "--limit", "x"], "agvfleet job list: argument --limit: invalid int"),
+    (["job", "submit", "--pickup", "RS3", "--dropoff", "CUT-in", "--priority", "11"],
+     "agvfleet job: priority: Input should be less than or equal to 10"),
+    (["job", "submit", "--pickup", "RS3", "--dropoff", "CUT-in", "--deadline", "soon"],
+     "agvfleet job submit: argument --deadline: 'soon' is not a time"),
+    (["job", "submit", "--pickup", "RS3", "--dropoff", "CUT-in", "--release",
+      "2025-01-01T08:00:00"], "agvfleet job submit: argument --release: '2025-01-01T08:00:00' "
+                              "has no time zone"),
+    (["job", "submit", "--pickup", "RS3", "--dropoff", "CUT-in", "--release",
+      "2023-12-31T23:00:00Z"], "agvfleet job submit: argument --release: "
+                               "'2023-12-31T23:00:00Z' is before site time 0"),
     (["nothing"], "agvfleet: argument COMMAND: invalid choice: 'nothing'"),
 ])
 def test_a_refused_option_is_one_line(argv: list[str], message: str,
@@ -221,3 +245,14 @@ def test_an_empty_store_is_a_fresh_one(tmp_path: Path) -> None:
     store = tmp_path / "empty.db"
     JobStore(store).close()
     assert main(["sim", "--agvs", "1", "--duration", "5s", "--store", str(store)]) == 0
+
+
+def test_job_times_are_iso_8601_utc_from_the_site_epoch() -> None:
+    from agvfleet.commands.job import _site_time, iso_time
+
+    assert iso_time(0.0) == "2024-01-01T00:00:00.000Z"
+    assert iso_time(3725.5) == "2024-01-01T01:02:05.500Z"
+    assert _site_time("2024-01-01T00:10:00Z") == 600.0
+    assert _site_time("2024-01-01T01:10:00+01:00") == 600.0
+    assert _site_time("600") == 600.0
+    assert _site_time(iso_time(86400.25)) == 86400.25
