@@ -58,7 +58,8 @@ class UserError(Exception):
 
 
 def version() -> str:
-    """The installed distribution's version, or the source tree's when it is not installed."""
+    """The installed distribution's version ("unknown (not installed)" for a source tree
+    that was never installed)."""
     try:
         return importlib.metadata.version("agvfleet")
     except importlib.metadata.PackageNotFoundError:
@@ -134,7 +135,9 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the command line; returns the exit status (0 ok, 1 bad input or no result)."""
+    """Run the command line; returns the exit status: 0 ok, 1 bad input or no result (one
+    line on stderr), 130 after Ctrl-C, 141 when stdout's reader went away; a command may
+    have its own (``campaign --check``: 3)."""
     args_list = list(sys.argv[1:] if argv is None else argv)
     # the top-level parser has no option that takes a value: the first word is the command
     command = next((word for word in args_list if not word.startswith("-")), None)
