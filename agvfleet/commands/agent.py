@@ -57,6 +57,9 @@ def run(args: argparse.Namespace) -> int:
     agvs = fleet_size(args.agvs, site)
     if args.serial not in {a.id for a in site.agvs}:
         raise UserError(f"site {site.name!r} has no AGV {args.serial!r}")
+    if args.serial not in {a.id for a in site.agvs[:agvs]}:
+        raise UserError(f"{args.serial!r} is not among the fleet, the site's first {agvs} "
+                        "AGVs: give --agvs")
     took = warm_up(site, args.serial, fleet_size=agvs, traffic=not args.no_coordination)
     log.info("planner warmed up in %.1f s", took)
     controller = site_controller(site, args.serial, fleet_size=agvs)

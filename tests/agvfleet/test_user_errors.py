@@ -256,3 +256,11 @@ def test_job_times_are_iso_8601_utc_from_the_site_epoch() -> None:
     assert _site_time("2024-01-01T01:10:00+01:00") == 600.0
     assert _site_time("600") == 600.0
     assert _site_time(iso_time(86400.25)) == 86400.25
+
+
+def test_an_agent_outside_the_default_fleet_is_refused_in_one_line(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    # printing-factory has 50 AGVs; without --agvs the fleet is the first 8
+    assert main(["agent", "--serial", "agv20"]) == 1
+    assert _one_line(capsys.readouterr().err) == (
+        "agvfleet agent: 'agv20' is not among the fleet, the site's first 8 AGVs: give --agvs")
