@@ -10,7 +10,12 @@ import argparse
 import sys
 
 from agvfleet.bench import BENCHMARKS, find, load
-from agvfleet.cli import UserError
+from agvfleet.cli import (
+    CommandParser,
+    DefaultsHelpFormatter,
+    RawDescriptionDefaultsHelpFormatter,
+    UserError,
+)
 
 __all__ = ["register", "run"]
 
@@ -23,7 +28,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         description="Run a benchmark; it prints its figures side by side with named peers, "
                     "from one run, and says whether its goals are met.",
         epilog=f"benchmarks:\n{listing}\n\n'agvfleet bench NAME --help' lists NAME's options.",
-        formatter_class=argparse.RawDescriptionHelpFormatter)
+        formatter_class=RawDescriptionDefaultsHelpFormatter)
     p.add_argument("name", metavar="NAME", choices=[b.name for b in BENCHMARKS],
                    help="one of: " + ", ".join(b.name for b in BENCHMARKS))
     p.add_argument("options", nargs=argparse.REMAINDER, metavar="...",
@@ -35,12 +40,12 @@ def run(args: argparse.Namespace) -> int:
     """Parse the benchmark's own options and run it."""
     bench = find(args.name)
     module = load(bench.name)
-    parser = argparse.ArgumentParser(prog=f"agvfleet bench {bench.name}",
-                                     description=bench.description)
+    parser = CommandParser(prog=f"agvfleet bench {bench.name}", description=bench.description,
+                           formatter_class=DefaultsHelpFormatter)
     module.add_arguments(parser)
     try:
         options = parser.parse_args(args.options)
-    except SystemExit as exc:          # --help, or argparse's own usage error
+    except SystemExit as exc:          # --help (a refusal is a one-line UserError)
         if exc.code in (0, None):
             return 0
         raise UserError(f"bad options for benchmark {bench.name!r} (see --help)") from None

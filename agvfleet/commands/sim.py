@@ -1,8 +1,13 @@
 """``agvfleet sim``: the whole fleet of a site in one process, in lockstep, and its KPIs.
 
     agvfleet sim                                   # printing-factory, 8 AGVs, 1 h, seed 1
-    agvfleet sim printing-factory --agvs 20 --hours 8 --seed 3 --json
+    agvfleet sim printing-factory --agvs 20 --duration 8h --seed 3 --json
     agvfleet sim --record run.rrd                  # also record for the Rerun viewer
+
+On a terminal, a progress line on stderr shows the site time done, jobs done, the real-time
+factor and the time left. Ctrl-C ends the run after its current tick and prints the KPIs of
+the site time simulated so far, marked partial (``"partial": true`` with ``--json``), with
+exit status 130; a second Ctrl-C stops at once.
 
 The command line is an edge of the system: it may import the simulator, which
 the dispatcher's own modules never do.
@@ -12,19 +17,21 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
-import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import TextIO
 
-from agvfleet.cli import UserError
-from agvfleet.commands.options import check_agvs
+from agvfleet.cli import INTERRUPTED, UserError
+from agvfleet.commands.durations import duration_arg, format_duration
+from agvfleet.commands.options import agvs_argument, fleet_size, removed_option, site_argument
+from agvfleet.commands.progress import ProgressLine, first_interrupt
 from fleet.dispatch.assignment import Policy
-from fleet.site import load_site
+from fleet.dispatch.store import JobStore
+from fleet.jobs import JobState
+from fleet.site import Site, load_site
 from fleet.viewer.entities import recording_id_for
 from fleet.viewer.rerun_log import FleetRecorder
-from sim.runner import FleetRunner, RunConfig
+from sim.runner import FleetRunner, RunConfig, RunResult
 
 __all__ = ["format_kpis", "register", "run"]
 
@@ -34,17 +41,19 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = sub.add_parser("sim",
                        description="Run World + Dispatcher + one AgentController per AGV in one "
                                    "process, in fixed steps, and print the KPIs.")
-    p.add_argument("site", nargs="?", default="printing-factory",
-                   help="a site file or a bundled site name (default: printing-factory)")
-    p.add_argument("--agvs", type=int, default=8, help="how many AGVs (the site's first N)")
-    p.add_argument("--hours", type=float, default=1.0, help="simulated hours (default 1)")
-    p.add_argument("--seed", type=int, default=1, help="the world's seed (default 1)")
+    site_argument(p)
+    agvs_argument(p)
+    p.add_argument("--duration", type=duration_arg, default="1h", metavar="TIME",
+                   help="site time to simulate: 600s, 10m, 8h, 1h30m")
+    removed_option(p, "--hours", "--duration with a unit, e.g. --duration 8h")
+    p.add_argument("--seed", type=int, default=1, help="the world's seed")
     p.add_argument("--policy", choices=[p.value for p in Policy], default="hungarian",
-                   help="assignment policy (default hungarian; greedy is the baseline)")
+                   help="assignment policy (greedy is the baseline)")
     p.add_argument("--no-coordination", action="store_true",
                    help="turn traffic coordination off: the purely reactive fleet")
     p.add_argument("--demand-scale", type=float, default=None,
-                   help="multiply every job generator's rate by this")
+                   help="multiply every job generator's rate by this (default: the site's "
+                        "plan as it is)")
     p.add_argument("--store", type=Path, default=None,
                    help="keep the job store in this SQLite file (default: a temporary one)")
     p.add_argument("--record", type=Path, default=None, metavar="FILE.rrd",
@@ -57,65 +66,78 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the simulation; exit status 0 when it ran (the KPIs say how well)."""
-    if not (math.isfinite(args.hours) and args.hours > 0):
-        raise UserError(f"--hours must be a positive number, got {args.hours}")
     if args.record_every < 1:
         raise UserError(f"--record-every must be at least 1 tick, got {args.record_every}")
+    if args.store is not None:
+        _check_fresh_store(args.store)
     site = load_site(args.site)
     if args.demand_scale is not None:
         site = site.with_demand_scale(args.demand_scale)
-    check_agvs(args.agvs, site)
-    config = RunConfig(agvs=args.agvs, hours=args.hours, seed=args.seed,
+    agvs = fleet_size(args.agvs, site)
+    hours = args.duration / 3600.0
+    config = RunConfig(agvs=agvs, hours=hours, seed=args.seed,
                        policy=Policy(args.policy), store_path=args.store,
                        coordination=not args.no_coordination, frame_every=args.record_every)
     runner = FleetRunner(site, config)
-    progress = _Progress(sys.stderr) if sys.stderr.isatty() and not args.json else None
+    line = ProgressLine.on_terminal(sys.stderr)
+
+    def progress(t: float, end: float) -> None:
+        if line is not None:
+            line.show(t, end, runner.store.counts().get(JobState.DONE, 0))
+
+    with first_interrupt() as stopped:
+        try:
+            result = _run(args, runner, site, progress if line is not None else None,
+                          stopped.is_set, agvs, hours)
+        finally:
+            if line is not None:
+                line.close()
+    kpis = result.kpis.as_dict()
+    if result.partial:
+        kpis["partial"] = True
+        print(f"agvfleet sim: interrupted at {format_duration(round(result.kpis.sim_seconds))} "
+              f"of {format_duration(args.duration)}: the KPIs so far (partial)",
+              file=sys.stderr)
+    if args.json:
+        kpis["trajectory_digest"] = result.trajectory_digest
+        print(json.dumps(kpis, sort_keys=True))
+    else:
+        print(format_kpis(kpis))
+    return INTERRUPTED if result.partial else 0
+
+
+def _run(args: argparse.Namespace, runner: FleetRunner, site: Site,
+         progress: Callable[[float, float], None] | None, stop: Callable[[], bool], agvs: int,
+         hours: float) -> RunResult:
     if args.record is not None:
         # One id per scenario and seed: the same run is the same recording, another run
         # of the site (more AGVs, another policy) is not merged with it in the viewer.
-        scenario = (f"{site.name}:{args.agvs}:{args.hours:g}h:{args.policy}:"
+        scenario = (f"{site.name}:{agvs}:{hours:g}h:{args.policy}:"
                     f"{'reactive' if args.no_coordination else 'coordinated'}:"
                     f"{site.spec.demand_scale:g}")
         try:
             with FleetRecorder(save=args.record, name=f"{site.name} seed {args.seed}",
                                recording_id=recording_id_for(args.seed, scenario)) as recorder:
                 recorder.log_site(runner.site_view())
-                result = runner.run(progress=progress, frames=recorder.log_frame)
+                return runner.run(progress=progress, frames=recorder.log_frame, stop=stop)
         finally:
             runner.close()   # run() closes its store itself; a refused sink must too
-    else:
-        result = runner.run(progress=progress)
-    if progress is not None:
-        progress.done()
-    kpis = result.kpis.as_dict()
-    if args.json:
-        kpis["trajectory_digest"] = result.trajectory_digest
-        print(json.dumps(kpis, sort_keys=True))
-    else:
-        print(format_kpis(kpis))
-    return 0
+    return runner.run(progress=progress, stop=stop)
 
 
-class _Progress:
-    """A one-line progress bar on a terminal: simulated time, real-time factor."""
-
-    def __init__(self, stream: TextIO) -> None:
-        self.stream = stream
-        self.start = time.perf_counter()
-
-    def __call__(self, t: float, end: float) -> None:
-        frac = min(t / end, 1.0) if end > 0 else 1.0
-        wall = time.perf_counter() - self.start
-        bar = "#" * int(30 * frac)
-        rtf = t / wall if wall > 0 else 0.0
-        eta = (end - t) / rtf if rtf > 0 else math.inf
-        self.stream.write(f"\r[{bar:<30}] {t / 3600:5.2f}/{end / 3600:.2f} h  "
-                          f"{rtf:6.1f}x real time  eta {eta:5.0f} s ")
-        self.stream.flush()
-
-    def done(self) -> None:
-        self.stream.write("\n")
-        self.stream.flush()
+def _check_fresh_store(path: Path) -> None:
+    """Refuse a store that holds jobs: a run starts from an empty one, and another run's
+    jobs would meet this run's under the same ids and times."""
+    if not path.exists():
+        return
+    store = JobStore(path)
+    try:
+        held = sum(store.counts().values())
+    finally:
+        store.close()
+    if held:
+        raise UserError(f"--store {path} holds another run's jobs ({held}); a run needs a "
+                        "store of its own: give a new file, or delete this one")
 
 
 def format_kpis(k: dict[str, object]) -> str:
@@ -126,7 +148,9 @@ def format_kpis(k: dict[str, object]) -> str:
 
     kinds = k.get("collisions_by_kind") or {}
     assert isinstance(kinds, dict)
-    rows = [
+    rows = [("PARTIAL", "stopped before its end: the KPIs of the site time simulated")] \
+        if k.get("partial") else []
+    rows += [
         ("site", f"{k['site']} ({k['agvs']} AGVs, seed {k['seed']}, {k['policy']}, "
                  f"coordination {'on' if k['coordination'] else 'off'})"),
         ("simulated", f"{num('sim_seconds', '{:.0f}')} s in {num('wall_seconds')} s wall "
