@@ -19,6 +19,7 @@ Example: ``site = load_site("printing-factory"); site.station("P1-feed").pose``.
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
@@ -35,12 +36,16 @@ from pydantic import (
     BaseModel,
     ConfigDict,
     Field,
+    GetJsonSchemaHandler,
     NonNegativeFloat,
     PositiveFloat,
     PositiveInt,
     ValidationError,
+    WithJsonSchema,
     model_validator,
 )
+from pydantic.json_schema import JsonSchemaValue
+from pydantic_core import CoreSchema
 
 from fleet.energy import EnergyModel
 from fleet.errors import FleetError
@@ -49,6 +54,7 @@ from planner.grid import GridMap
 from planner.validation import error_reason
 
 __all__ = [
+    "SCHEMA_PATH",
     "AgvConfig",
     "AgvSpec",
     "BatterySpec",
@@ -69,9 +75,13 @@ __all__ = [
     "bundled_sites",
     "load_site",
     "site_from_data",
+    "site_json_schema",
 ]
 
 SITES_DIR = Path(__file__).resolve().parent / "sites"
+SCHEMA_PATH = SITES_DIR / "site.schema.json"
+"""The JSON Schema of site files, shipped beside the bundled sites (which name it on their
+first line for editors); :func:`site_json_schema` generates it."""
 
 
 class SiteError(FleetError, ValueError):
@@ -118,7 +128,13 @@ def _span(v: tuple[float, float]) -> tuple[float, float]:
 
 
 Span = Annotated[tuple[NonNegativeFloat, NonNegativeFloat], AfterValidator(_span)]
-Name = Annotated[str, Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_.:-]+$")]
+_NAME_PATTERN = r"^[A-Za-z0-9_.:-]+$"
+Name = Annotated[str, Field(min_length=1, max_length=64, pattern=_NAME_PATTERN)]
+_NAME_SCHEMA: JsonSchemaValue = {"type": "string", "minLength": 1, "maxLength": 64,
+                                 "pattern": _NAME_PATTERN}
+# a station name, or a list of them (picked from uniformly)
+_ONE_OR_MORE_NAMES: JsonSchemaValue = {
+    "anyOf": [_NAME_SCHEMA, {"type": "array", "items": _NAME_SCHEMA, "minItems": 1}]}
 
 
 class _Model(BaseModel):
@@ -148,6 +164,16 @@ class Pose(_Model):
         """(x, y) in metres."""
         return (self.x, self.y)
 
+    @classmethod
+    def __get_pydantic_json_schema__(cls, core: CoreSchema,
+                                     handler: GetJsonSchemaHandler) -> JsonSchemaValue:
+        # the list form is what site files use; the schema must accept it too
+        mapping = handler.resolve_ref_schema(handler(core))
+        return {"anyOf": [{"type": "array", "items": {"type": "number"}, "minItems": 2,
+                           "maxItems": 3, "description": "[x, y] or [x, y, theta]"},
+                          mapping],
+                "title": "Pose", "description": mapping.get("description", "")}
+
 
 # ------------------------------------------------------------------- the map
 class MapSpec(_Model):
@@ -172,6 +198,14 @@ class MapSpec(_Model):
     @classmethod
     def _from_path(cls, data: Any) -> Any:
         return {"path": data} if isinstance(data, str) else data
+
+    @classmethod
+    def __get_pydantic_json_schema__(cls, core: CoreSchema,
+                                     handler: GetJsonSchemaHandler) -> JsonSchemaValue:
+        mapping = handler.resolve_ref_schema(handler(core))
+        return {"anyOf": [{"type": "string", "description": "a map file, relative to the site "
+                                                           "file"}, mapping],
+                "title": "MapSpec", "description": mapping.get("description", "")}
 
     @model_validator(mode="after")
     def _one_source(self) -> Self:
@@ -345,20 +379,21 @@ class JobGenerator(_Model):
     Poisson process at ``rate_per_h``; exactly one of the two. Each release
     picks one of ``pickup`` and one of ``dropoff`` uniformly. ``priority`` is
     0 (lowest) to 10; the deadline is the release time plus
-    ``deadline_slack_s``; ``mass_kg`` is the load.
+    ``deadline_slack_s``; ``mass_kg`` is the load (kg, required: the job's load must weigh
+    something, and no more than the largest AGV payload).
     """
 
     name: Name
     kind: JobKind
-    pickup: list[Name] = Field(min_length=1)
-    dropoff: list[Name] = Field(min_length=1)
+    pickup: Annotated[list[Name], WithJsonSchema(_ONE_OR_MORE_NAMES)] = Field(min_length=1)
+    dropoff: Annotated[list[Name], WithJsonSchema(_ONE_OR_MORE_NAMES)] = Field(min_length=1)
     period_s: PositiveFloat | None = None
     rate_per_h: PositiveFloat | None = None
     jitter_s: NonNegativeFloat = 0.0
     phase_s: NonNegativeFloat | None = None
     priority: int = Field(default=5, ge=0, le=10)
     deadline_slack_s: PositiveFloat
-    mass_kg: NonNegativeFloat = 0.0
+    mass_kg: PositiveFloat
 
     @model_validator(mode="before")
     @classmethod
@@ -523,6 +558,17 @@ class Site:
         return Site(self.spec.model_copy(update={"demand_scale": scale}), self.grid, self.source)
 
 
+def site_json_schema() -> str:
+    """The JSON Schema (draft 2020-12) of a site file as text, generated from
+    :class:`SiteSpec`: sorted keys, two-space indent, a final newline, as
+    :data:`SCHEMA_PATH` holds it. What it cannot say (relations between fields, places
+    against the map) :func:`load_site` checks."""
+    schema: dict[str, Any] = {"$schema": "https://json-schema.org/draft/2020-12/schema"}
+    schema.update(SiteSpec.model_json_schema())
+    schema["title"] = "agvfleet site file"
+    return json.dumps(schema, indent=2, sort_keys=True) + "\n"
+
+
 # ------------------------------------------------------------------ loading
 def bundled_sites() -> tuple[str, ...]:
     """Names of the sites shipped in fleet/sites/, sorted."""
@@ -560,7 +606,9 @@ def site_from_data(data: Any, *, base_dir: str | Path = ".", source: str = "<sit
         # the members of a union fail at one path: one line, the alternatives joined
         merged: dict[str, list[str]] = {}
         for e in exc.errors():
-            merged.setdefault(_loc_path(e["loc"], data), []).append(error_reason(e))
+            reason = "missing: the field is required" if e["type"] == "missing" else \
+                error_reason(e)
+            merged.setdefault(_loc_path(e["loc"], data), []).append(reason)
         raise SiteError(source, [(path, "; or ".join(msgs))
                                  for path, msgs in merged.items()]) from None
     grid = _load_grid(spec.map, Path(base_dir), source)
@@ -638,19 +686,34 @@ def _check(spec: SiteSpec, grid: GridMap) -> Iterator[tuple[str, str]]:
                                                         f"[{first[label]}])")
             first.setdefault(label, i)
     names = {st.name for st in spec.stations}
+    fleet = spec.fleet
+    # the dispatcher plans on the map inflated by the largest radius: a station must fit it
+    widest = max(a.radius_m or fleet.radius_m for a in fleet.agvs)
     for i, st in enumerate(spec.stations):
-        yield from _free_pose(grid, st.pose, f"stations[{i}] {st.name!r}.pose",
-                              f"station {st.name!r}")
-    for i, agv in enumerate(spec.fleet.agvs):
+        where = f"stations[{i}] {st.name!r}.pose"
+        problems = list(_free_pose(grid, st.pose, where, f"station {st.name!r}"))
+        yield from problems
+        if not problems:
+            yield from _fits(grid, st.pose, widest, where, f"station {st.name!r}",
+                             "the largest AGV")
+    for i, agv in enumerate(fleet.agvs):
         where = f"fleet.agvs[{i}] {agv.id!r}.start"
         if isinstance(agv.start, str):
             if agv.start not in names:
                 yield (where, f"no station named {agv.start!r}")
         else:
-            yield from _free_pose(grid, agv.start, where, f"AGV {agv.id!r} start")
+            problems = list(_free_pose(grid, agv.start, where, f"AGV {agv.id!r} start"))
+            yield from problems
+            if not problems:
+                yield from _fits(grid, agv.start, agv.radius_m or fleet.radius_m, where,
+                                 f"AGV {agv.id!r} start", "its footprint")
     yield from _unique_starts(spec)
+    heaviest = max(a.payload_kg or fleet.payload_kg for a in fleet.agvs)
     for i, gen in enumerate(spec.production):
         where = f"production[{i}] {gen.name!r}"
+        if gen.mass_kg > heaviest:
+            yield (f"{where}.mass_kg", f"a load of {gen.mass_kg:g} kg is heavier than any AGV "
+                                       f"can carry (largest payload {heaviest:g} kg)")
         for key in ("pickup", "dropoff"):
             for j, st_name in enumerate(getattr(gen, key)):
                 if st_name not in names:
@@ -709,17 +772,38 @@ def _free_pose(grid: GridMap, pose: Pose, path: str, what: str) -> Iterator[tupl
                      f"is not free")
 
 
+def _fits(grid: GridMap, pose: Pose, radius: float, path: str, what: str,
+          whose: str) -> Iterator[tuple[str, str]]:
+    """A disc of ``radius`` (m) at a free pose that touches a wall: at the cell centre (what
+    the inflated map blocks) or at the point itself (what the world's collisions see)."""
+    cx, cy = grid.world_to_cell(pose.x, pose.y)
+    gap = min(float(grid.clearance[cy, cx]), grid.clearance_at(pose.x, pose.y))
+    if gap <= radius:
+        yield (path, f"{what} at ({pose.x}, {pose.y}) m is {gap:.2f} m from a wall: "
+                     f"{whose} (radius {radius:g} m) does not fit there")
+
+
 def _unique_starts(spec: SiteSpec) -> Iterator[tuple[str, str]]:
-    by_start: dict[tuple[float, float], str] = {}
+    """AGVs whose footprints overlap where they start (a collision before the first step)."""
+    fleet = spec.fleet
     stations = {s.name: s for s in spec.stations}
-    for i, agv in enumerate(spec.fleet.agvs):
+    placed: list[tuple[str, tuple[float, float], float]] = []
+    for i, agv in enumerate(fleet.agvs):
         if isinstance(agv.start, str):
             if agv.start not in stations:
                 continue
             xy = stations[agv.start].pose.xy()
         else:
             xy = agv.start.xy()
-        if xy in by_start:
-            yield (f"fleet.agvs[{i}] {agv.id!r}.start",
-                   f"starts where AGV {by_start[xy]!r} starts, at {list(xy)} m")
-        by_start.setdefault(xy, agv.id)
+        radius = agv.radius_m or fleet.radius_m
+        for other, oxy, oradius in placed:
+            if xy == oxy:
+                yield (f"fleet.agvs[{i}] {agv.id!r}.start",
+                       f"starts where AGV {other!r} starts, at {list(xy)} m")
+                break
+            if math.dist(xy, oxy) < radius + oradius:
+                yield (f"fleet.agvs[{i}] {agv.id!r}.start",
+                       f"starts {math.dist(xy, oxy):.2f} m from AGV {other!r}, closer than "
+                       f"their radii ({radius:g} + {oradius:g} m): they would touch")
+                break
+        placed.append((agv.id, xy, radius))

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=site.schema.json
 # The bundled site: a sheet-fed offset print shop with four presses.
 #
 # Load it with `fleet.site.load_site("printing-factory")`. Units: metres,

@@ -25,7 +25,7 @@ BASE: dict[str, Any] = {
     "walkways": [{"name": "w", "points": [[1.0, 4.0], [9.0, 4.0]]}],
     "fleet": {"agvs": [{"id": "a1", "start": "A"}, {"id": "a2", "start": [2.0, 2.0]}]},
     "production": [{"name": "g", "kind": "generic", "pickup": "A", "dropoff": ["B"],
-                    "period_s": 60, "deadline_slack_s": 100}],
+                    "period_s": 60, "deadline_slack_s": 100, "mass_kg": 100}],
     "zones": [{"name": "z", "kind": "single_vehicle", "rect": [5.0, 3.0, 6.0, 5.0]}],
 }
 
@@ -169,6 +169,7 @@ def test_inline_ascii_map_and_inline_errors() -> None:
     data["walkways"] = []
     data["zones"] = []
     data["fleet"]["agvs"][1]["start"] = [2.0, 1.5]
+    data["fleet"]["radius_m"] = 0.4     # a corridor two cells (2 m) wide
     site = site_from_data(data)
     assert site.grid.width == 10 and site.grid.height == 2
     err = _problems(_variant(map={"resolution": 1.0, "rows": ["..x"]}))

@@ -27,7 +27,7 @@ def room_site(**overrides: Any) -> Site:
                            {"id": "a2", "start": [6.0, 2.0, 0.0]},
                            {"id": "a3", "start": [3.0, 7.0, 0.0]}]},
         "production": [{"name": "g", "kind": "generic", "pickup": "A", "dropoff": "B",
-                        "period_s": 60, "deadline_slack_s": 120}],
+                        "period_s": 60, "deadline_slack_s": 120, "mass_kg": 100}],
     }
     data.update(overrides)
     return site_from_data(data, source="<room>")
