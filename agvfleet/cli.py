@@ -39,6 +39,7 @@ COMMANDS: tuple[tuple[str, str, str], ...] = (
     ("world", "agvfleet.commands.world", "serve a site's simulated vehicles over zenoh"),
     ("job", "agvfleet.commands.job", "submit, follow, cancel and list jobs over zenoh"),
     ("up", "agvfleet.commands.up", "run router, dispatcher, agents and world as processes"),
+    ("site", "agvfleet.commands.site", "check a site file, print its JSON Schema, draw it"),
 )
 _HELP = {name: text for name, _, text in COMMANDS}
 
