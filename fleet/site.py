@@ -591,8 +591,17 @@ def load_site(path_or_name: str | Path) -> Site:
     except (OSError, UnicodeDecodeError) as exc:
         raise SiteError(str(path), [("", f"cannot read the file: {exc}")]) from None
     except yaml.YAMLError as exc:
-        raise SiteError(str(path), [("", f"not valid YAML: {exc}")]) from None
+        raise SiteError(str(path), [("", f"not valid YAML{_yaml_where(exc)}")]) from None
     return site_from_data(data, base_dir=path.parent, source=str(path))
+
+
+def _yaml_where(exc: yaml.YAMLError) -> str:
+    """Where and what of a YAML error, on one line: `` at line 2, column 1: expected ...``."""
+    mark = getattr(exc, "problem_mark", None)
+    problem = getattr(exc, "problem", None)
+    where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+    what = problem or " ".join(str(exc).split())
+    return f"{where}: {what}"
 
 
 def site_from_data(data: Any, *, base_dir: str | Path = ".", source: str = "<site>") -> Site:

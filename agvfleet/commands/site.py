@@ -64,8 +64,7 @@ def run_check(args: argparse.Namespace) -> int:
         site = load_site(args.site)
     except SiteError as exc:
         _print_problems(exc.source, exc.problems)
-        print("agvfleet site check: the checks on the grid run once the file loads",
-              file=sys.stderr)
+        print("agvfleet site check: the grid checks run once these are fixed", file=sys.stderr)
         return 1
     problems = site_problems(site)
     if problems:

@@ -40,7 +40,7 @@ from matplotlib.transforms import Bbox, Transform
 from fleet.kinds import StationKind
 from fleet.site import Site, Station
 
-__all__ = ["KIND_COLOURS", "render_site"]
+__all__ = ["KIND_COLOURS", "PlacedLabel", "SiteMap", "render_site"]
 
 KIND_COLOURS: dict[StationKind, str] = {
     StationKind.PRESS_FEED: "#c81e1e", StationKind.PRESS_DELIVERY: "#f07800",
@@ -63,6 +63,23 @@ _ROW_GAP_M = 2.5       # parking spots closer than this to the previous one shar
 
 
 @dataclass(frozen=True)
+class PlacedLabel:
+    """A label as drawn: its text and the box it covers on the map,
+    (x0, y0, x1, y1) m."""
+
+    text: str
+    box_m: tuple[float, float, float, float]
+
+
+@dataclass(frozen=True)
+class SiteMap:
+    """What :func:`render_site` wrote: the PNG and where each label went."""
+
+    path: Path
+    labels: tuple[PlacedLabel, ...]
+
+
+@dataclass(frozen=True)
 class _Label:
     text: str
     x: float            # the point the label belongs to (m)
@@ -71,9 +88,10 @@ class _Label:
     weight: str = "normal"
 
 
-def render_site(site: Site, out: Path | str, *, dpi: int = 150, inflate: bool = False) -> Path:
-    """Draw ``site`` to the PNG ``out`` and return its path; ``dpi`` sets the resolution
-    (the figure is about 16 inches wide), ``inflate`` tints where no AGV centre fits."""
+def render_site(site: Site, out: Path | str, *, dpi: int = 150,
+                inflate: bool = False) -> SiteMap:
+    """Draw ``site`` to the PNG ``out``; ``dpi`` sets the resolution (the figure is about
+    16 inches wide), ``inflate`` tints where no AGV centre fits."""
     grid = site.grid
     x0, y0 = grid.origin[0], grid.origin[1]
     width_m, height_m = grid.size_m
@@ -93,7 +111,7 @@ def render_site(site: Site, out: Path | str, *, dpi: int = 150, inflate: bool = 
         ax.set_xlabel("x (m)")
         ax.set_ylabel("y (m)")
         ax.tick_params(labelsize=8)
-        _place_labels(fig, ax, site, _labels(site))
+        placed = _place_labels(fig, ax, site, _labels(site))
         _scale_bar(ax, width_m)
         _legend(fig, ax, site, inflate=inflate)
         ax.set_title(_title(site), fontsize=11, loc="left")
@@ -101,7 +119,7 @@ def render_site(site: Site, out: Path | str, *, dpi: int = 150, inflate: bool = 
         fig.savefig(path, dpi=dpi, bbox_inches="tight", pad_inches=0.2)
     finally:
         plt.close(fig)
-    return path
+    return SiteMap(path, placed)
 
 
 def _title(site: Site) -> str:
@@ -195,7 +213,8 @@ def _rows(spots: Sequence[Station]) -> list[list[Station]]:
     return rows
 
 
-def _place_labels(fig: Figure, ax: Axes, site: Site, labels: list[_Label]) -> None:
+def _place_labels(fig: Figure, ax: Axes, site: Site,
+                  labels: list[_Label]) -> tuple[PlacedLabel, ...]:
     """Put each label at the candidate place with the least of: overlap with the labels and
     markers already placed, wall under it, and any part off the map; ties go to the first
     candidate (right of the point)."""
@@ -211,6 +230,7 @@ def _place_labels(fig: Figure, ax: Axes, site: Site, labels: list[_Label]) -> No
     align = {1: "left", -1: "right", 0: "center"}
     valign = {1: "bottom", -1: "top", 0: "center"}
     axes_box = ax.get_window_extent(renderer)
+    out: list[PlacedLabel] = []
     for label in labels:
         best: tuple[float, Annotation] | None = None
         for dx, dy in ring:
@@ -237,7 +257,12 @@ def _place_labels(fig: Figure, ax: Axes, site: Site, labels: list[_Label]) -> No
             if best[0] == 0.0:
                 break
         assert best is not None
-        placed.append(best[1].get_window_extent(renderer))
+        box = best[1].get_window_extent(renderer)
+        placed.append(box)
+        (bx0, by0), (bx1, by1) = to_px.inverted().transform([(box.x0, box.y0),
+                                                              (box.x1, box.y1)])
+        out.append(PlacedLabel(label.text, (float(bx0), float(by0), float(bx1), float(by1))))
+    return tuple(out)
 
 
 def _point_box(to_px: Transform, x: float, y: float, half_px: float) -> Bbox:
