@@ -266,3 +266,36 @@ def test_bundled_map_file_is_the_rectangle_form() -> None:
     doc = yaml.safe_load((SITES_DIR / "printing-factory-map.yaml").read_text())
     assert doc["size_m"] == [80.0, 50.0] and len(doc["obstacles"]) > 10
     assert np.isclose(doc["resolution"], 0.25)
+
+
+def test_the_site_format_document_names_every_field() -> None:
+    from pydantic import BaseModel
+
+    from fleet.site import SiteSpec
+
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "site-format.md").read_text()
+    missing: list[str] = []
+    todo: list[type[BaseModel]] = [SiteSpec]
+    seen: set[type[BaseModel]] = set()
+    while todo:
+        model = todo.pop()
+        if model in seen:
+            continue
+        seen.add(model)
+        for name, field in model.model_fields.items():
+            if f"`{name}`" not in doc and f"`{name}`," not in doc:
+                missing.append(f"{model.__name__}.{name}")
+            for arg in _model_types(field.annotation):
+                todo.append(arg)
+    assert missing == []
+
+
+def _model_types(annotation: Any) -> list[Any]:
+    """The pydantic models inside a field's type (lists, unions and Annotated unwrapped)."""
+    import typing
+
+    from pydantic import BaseModel
+
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return [annotation]
+    return [m for arg in typing.get_args(annotation) for m in _model_types(arg)]
