@@ -1,5 +1,6 @@
 """A site drawn to a PNG: the map, stations, walkways, zones, pallet areas and AGV starts,
-with a legend, a scale bar and labels placed where they can be read.
+with a legend, a scale bar (above the map's upper-right corner) and labels placed where
+they can be read.
 
 The map frame is drawn as it is (x east, y north, metres on both axes). Walls and
 machines are dark, unknown cells light grey; ``inflate=True`` also tints the band an AGV's
@@ -36,6 +37,7 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Patch, Polygon, Rectangle
 from matplotlib.text import Annotation
 from matplotlib.transforms import Bbox, Transform
+from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar  # type: ignore[import-untyped]
 
 from fleet.kinds import StationKind
 from fleet.site import Site, Station
@@ -300,16 +302,14 @@ def _nice_length(span_m: float) -> float:
 
 
 def _scale_bar(ax: Axes, width_m: float) -> None:
-    """A scale bar under the map's lower-left corner, in axes coordinates (off the map)."""
+    """A scale bar above the map's upper-right corner (off the map, beside the title)."""
     length = _nice_length(width_m)
-    frac = length / width_m
-    y = -0.085
-    for start, colour in ((0.0, "black"), (frac / 2, "white")):
-        ax.add_patch(Rectangle((start, y), frac / 2, 0.012, facecolor=colour,
-                               edgecolor="black", transform=ax.transAxes, clip_on=False))
-    for at, text in ((0.0, "0"), (frac, f"{length:g} m")):
-        ax.text(at, y - 0.01, text, ha="center", va="top", fontsize=7, transform=ax.transAxes,
-                clip_on=False)
+    bar = AnchoredSizeBar(ax.transData, length, f"{length:g} m", loc="lower right",
+                          bbox_to_anchor=(1.0, 1.0), bbox_transform=ax.transAxes,
+                          borderpad=0.3, pad=0.0, sep=3, frameon=False,
+                          size_vertical=length / 25.0, color="black",
+                          fontproperties={"size": 8})
+    ax.add_artist(bar)
 
 
 def _legend(fig: Figure, ax: Axes, site: Site, *, inflate: bool) -> None:

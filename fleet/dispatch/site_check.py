@@ -35,8 +35,9 @@ __all__ = ["site_problems"]
 def site_problems(site: Site) -> list[tuple[str, str]]:
     """Every problem a run of ``site`` with its whole fleet would meet on the grid, in file
     order: stations cut off from the others, AGVs that cannot drive from their start to
-    the stations, no charger, and each pickup/drop-off pair of the production plan that the
-    dispatcher would refuse (with its reason). Empty when there is none."""
+    the stations, no charger, fewer parking spots than AGVs, and each pickup/drop-off pair
+    of the production plan that the dispatcher would refuse (with its reason). Empty when
+    there is none."""
     agvs = site.agvs
     radius = max(a.radius_m for a in agvs)
     grid = site.grid.inflate(radius)
@@ -67,6 +68,11 @@ def site_problems(site: Site) -> list[tuple[str, str]]:
     if not chargers:
         problems.append(("stations", "no station of kind charger: an AGV that runs low has "
                                      "nowhere to charge"))
+    spots = len(site.stations_of(StationKind.PARKING))
+    if spots < len(agvs):
+        problems.append(("fleet.agvs", f"{len(agvs)} AGVs but {spots} parking station"
+                                       f"{'s' if spots != 1 else ''}: an idle AGV without a "
+                                       "free spot waits where its last drop-off left it"))
     charger_cells = [cells[c.name] for c in chargers if c.name not in cut_off]
     capacities = [a.payload_kg for a in agvs]
     for i, gen in enumerate(site.spec.production):

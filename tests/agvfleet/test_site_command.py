@@ -18,8 +18,8 @@ from agvfleet.cli import main
 from agvfleet.reports.site_map import render_site
 from fleet.site import SCHEMA_PATH, SITES_DIR, bundled_sites, load_site, site_json_schema
 
-# A 20 x 10 m hall at 0.25 m: a press feed in the west, a cutter in the east, a charger and
-# a parking spot between, a pillar in the middle, two AGVs.
+# A 20 x 10 m hall at 0.25 m: a press feed in the west, a cutter in the east, a charger, two
+# parking spots, a pillar in the middle, two AGVs.
 HALL: dict[str, Any] = {
     "name": "hall",
     "map": {"resolution": 0.25, "size_m": [20.0, 10.0], "obstacles": [[9.0, 4.0, 11.0, 6.0]]},
@@ -28,6 +28,7 @@ HALL: dict[str, Any] = {
         {"name": "B", "kind": "cutter", "pose": [17.0, 5.0, 3.1416]},
         {"name": "C", "kind": "charger", "pose": [10.0, 8.5, 1.5708]},
         {"name": "P", "kind": "parking", "pose": [10.0, 1.5, -1.5708]},
+        {"name": "Q", "kind": "parking", "pose": [16.0, 1.5, -1.5708]},
     ],
     "walkways": [{"name": "w", "points": [[1.0, 9.5], [19.0, 9.5]]}],
     "fleet": {"agvs": [{"id": "a1", "start": "P"}, {"id": "a2", "start": [6.0, 2.0]}]},
@@ -72,7 +73,7 @@ def test_the_hall_passes_with_a_one_line_summary(capsys: pytest.CaptureFixture[s
     status, lines, err = _check(capsys, path)
     assert status == 0 and err == ""
     assert len(lines) == 1 and lines[0].startswith(f"{path}: ok: site 'hall'")
-    assert "4 stations, 2 AGVs, 1 job generators (1 pickup/drop-off pairs" in lines[0]
+    assert "5 stations, 2 AGVs, 1 job generators (1 pickup/drop-off pairs" in lines[0]
 
 
 @pytest.mark.parametrize("name", bundled_sites())
@@ -150,8 +151,8 @@ def test_a_zone_outside_the_map(capsys: pytest.CaptureFixture[str], tmp_path: Pa
 
 def test_an_unknown_station_in_the_plan(capsys: pytest.CaptureFixture[str],
                                         tmp_path: Path) -> None:
-    path = _hall(tmp_path, lambda d: d["production"][0].update(dropoff=["B", "Q"]))
-    assert _one_problem(capsys, path) == "production[0] 'g'.dropoff[1]: no station named 'Q'"
+    path = _hall(tmp_path, lambda d: d["production"][0].update(dropoff=["B", "X"]))
+    assert _one_problem(capsys, path) == "production[0] 'g'.dropoff[1]: no station named 'X'"
 
 
 def test_a_file_that_does_not_load_names_the_grid_checks_left(
@@ -175,7 +176,7 @@ def test_a_station_walled_off_from_the_others(capsys: pytest.CaptureFixture[str]
         d["walkways"] = []
     line = _one_problem(capsys, _hall(tmp_path, boxed))
     assert line == ("stations[2] 'C'.pose: an AGV (radius 0.5 m) cannot drive between station "
-                    "'C' and 'A': walled off from 3 of the 4 stations")
+                    "'C' and 'A': walled off from 4 of the 5 stations")
 
 
 def test_an_agv_that_cannot_leave_its_start(capsys: pytest.CaptureFixture[str],
@@ -185,7 +186,7 @@ def test_an_agv_that_cannot_leave_its_start(capsys: pytest.CaptureFixture[str],
                                   [7.25, 0.0, 7.5, 4.0]]
     assert _one_problem(capsys, _hall(tmp_path, penned)) == (
         "fleet.agvs[1] 'a2'.start: AGV 'a2' cannot drive from its start (6, 2) m to the "
-        "stations ('A' and the 3 it reaches)")
+        "stations ('A' and the 4 it reaches)")
 
 
 def test_a_transport_between_stations_no_path_joins(capsys: pytest.CaptureFixture[str],
@@ -204,6 +205,15 @@ def test_no_charger(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
     path = _hall(tmp_path, lambda d: d["stations"][2].update(kind="parking"))
     assert _one_problem(capsys, path) == ("stations: no station of kind charger: an AGV that "
                                           "runs low has nowhere to charge")
+
+
+def test_fewer_parking_spots_than_agvs(capsys: pytest.CaptureFixture[str],
+                                      tmp_path: Path) -> None:
+    path = _hall(tmp_path, lambda d: d["fleet"]["agvs"].append({"id": "a3",
+                                                                "start": [14.0, 8.0]}))
+    assert _one_problem(capsys, path) == (
+        "fleet.agvs: 3 AGVs but 2 parking stations: an idle AGV without a free spot waits "
+        "where its last drop-off left it")
 
 
 def test_a_transport_beyond_a_full_battery(capsys: pytest.CaptureFixture[str],
@@ -270,7 +280,7 @@ def test_render_writes_a_png_with_labels_off_the_walls(capsys: pytest.CaptureFix
     site = load_site(_hall(tmp_path))
     drawn = render_site(site, tmp_path / "again.png", dpi=60)
     boxes = {lab.text: lab.box_m for lab in drawn.labels}
-    assert set(boxes) == {"A", "B", "C", "P", "z"}
+    assert set(boxes) == {"A", "B", "C", "P", "Q", "z"}
     for text, (x0, y0, x1, y1) in boxes.items():
         xs, ys = np.meshgrid(np.linspace(x0, x1, 5), np.linspace(y0, y1, 5))
         cells = [site.grid.world_to_cell(float(x), float(y)) for x, y in zip(xs.ravel(),
