@@ -2,8 +2,11 @@
 
 A site is one YAML file, validated by pydantic (unknown keys are errors) and
 then checked against its map: station names are unique, stations and AGV
-start poses lie on free cells, every referenced station exists, walkways and
-zones lie inside the map. Every problem is reported at once in a
+start poses lie on free cells with room for the AGV (the largest at a
+station, each at its start, no two starts touching), every referenced station
+exists, no load outweighs every AGV, walkways and zones lie inside the map.
+What needs a search of the map (can an AGV drive there?) is
+:func:`fleet.dispatch.site_check.site_problems`'s. Every problem is reported at once in a
 :class:`SiteError` that names the file and each field path
 (``stations[3] 'P1-feed'.pose``). Units: metres, radians, seconds, kg.
 

@@ -7,7 +7,9 @@ the dispatcher's own admission check (:func:`~fleet.dispatch.admission.check_job
 from pickup to drop-off, a charger reachable from the drop-off, the load within a full
 battery's range). A run finds those out only when a job is refused or an AGV never
 arrives; :func:`site_problems` finds them at once, on the grid the dispatcher drives on
-(the map inflated by the largest AGV radius), with the same distance fields.
+(the map inflated by the largest AGV radius), with the same distance fields. It also counts
+what the dispatcher's chores need: a charger to send a low AGV to, and a parking spot for
+each AGV that goes idle.
 
 Each problem is ``(path, message)`` as in :class:`fleet.site.SiteError`, the path naming
 the field (``production[3] 'roll-P1'``, ``stations[7] 'INK'.pose``).
