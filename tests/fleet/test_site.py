@@ -25,7 +25,7 @@ BASE: dict[str, Any] = {
     "walkways": [{"name": "w", "points": [[1.0, 4.0], [9.0, 4.0]]}],
     "fleet": {"agvs": [{"id": "a1", "start": "A"}, {"id": "a2", "start": [2.0, 2.0]}]},
     "production": [{"name": "g", "kind": "generic", "pickup": "A", "dropoff": ["B"],
-                    "period_s": 60, "deadline_slack_s": 100}],
+                    "period_s": 60, "deadline_slack_s": 100, "mass_kg": 100}],
     "zones": [{"name": "z", "kind": "single_vehicle", "rect": [5.0, 3.0, 6.0, 5.0]}],
 }
 
@@ -169,6 +169,7 @@ def test_inline_ascii_map_and_inline_errors() -> None:
     data["walkways"] = []
     data["zones"] = []
     data["fleet"]["agvs"][1]["start"] = [2.0, 1.5]
+    data["fleet"]["radius_m"] = 0.4     # a corridor two cells (2 m) wide
     site = site_from_data(data)
     assert site.grid.width == 10 and site.grid.height == 2
     err = _problems(_variant(map={"resolution": 1.0, "rows": ["..x"]}))
@@ -265,3 +266,36 @@ def test_bundled_map_file_is_the_rectangle_form() -> None:
     doc = yaml.safe_load((SITES_DIR / "printing-factory-map.yaml").read_text())
     assert doc["size_m"] == [80.0, 50.0] and len(doc["obstacles"]) > 10
     assert np.isclose(doc["resolution"], 0.25)
+
+
+def test_the_site_format_document_names_every_field() -> None:
+    from pydantic import BaseModel
+
+    from fleet.site import SiteSpec
+
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "site-format.md").read_text()
+    missing: list[str] = []
+    todo: list[type[BaseModel]] = [SiteSpec]
+    seen: set[type[BaseModel]] = set()
+    while todo:
+        model = todo.pop()
+        if model in seen:
+            continue
+        seen.add(model)
+        for name, field in model.model_fields.items():
+            if f"`{name}`" not in doc and f"`{name}`," not in doc:
+                missing.append(f"{model.__name__}.{name}")
+            for arg in _model_types(field.annotation):
+                todo.append(arg)
+    assert missing == []
+
+
+def _model_types(annotation: Any) -> list[Any]:
+    """The pydantic models inside a field's type (lists, unions and Annotated unwrapped)."""
+    import typing
+
+    from pydantic import BaseModel
+
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return [annotation]
+    return [m for arg in typing.get_args(annotation) for m in _model_types(arg)]
