@@ -58,6 +58,7 @@ __all__ = [
     "NamedArea",
     "PalletSpec",
     "PeopleSpec",
+    "PlanBar",
     "Pose",
     "Site",
     "SiteError",
@@ -430,12 +431,29 @@ def _polygon_area(pts: npt.NDArray[np.float64]) -> float:
     return float(abs(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))) / 2.0)
 
 
+# ------------------------------------------------------------------ the bar
+class PlanBar(_Model):
+    """When a fleet "carries the plan" (``agvfleet campaign --check``, ``agvfleet size``),
+    besides no collision, no stuck AGV and every job accounted for.
+
+    ``backlog_h``: the jobs still open at the shift's end must be less than this many hours
+    of the fleet's work at the rate it finished jobs in the shift (h); a fleet that keeps up
+    finishes them at the rate the plan releases them, so the default is one hour of demand.
+    ``lead_time_p95_s``: the 95th percentile of the lead times of the jobs done (release to
+    drop-off) must be under this (s).
+    """
+
+    backlog_h: PositiveFloat = 1.0
+    lead_time_p95_s: PositiveFloat = 1800.0
+
+
 # ----------------------------------------------------------------- the site
 class SiteSpec(_Model):
     """A site file as written: see the module docstring and fleet/sites/printing-factory.yaml.
 
     ``demand_scale`` multiplies every job generator's rate (divides its
-    period): 2.0 runs the same plan twice as fast.
+    period): 2.0 runs the same plan twice as fast. ``carries_plan`` is the bar a fleet
+    must meet to carry the plan (:class:`PlanBar`; its defaults when not given).
     """
 
     name: Name
@@ -448,6 +466,7 @@ class SiteSpec(_Model):
     fleet: FleetSpec
     production: list[JobGenerator] = []
     demand_scale: PositiveFloat = 1.0
+    carries_plan: PlanBar = PlanBar()
     zones: list[Zone] = []
 
 

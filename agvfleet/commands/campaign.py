@@ -2,15 +2,18 @@
 
     agvfleet campaign --sizes 10,20,40 --seeds 1-10 --hours 8 --out campaign/
     agvfleet campaign warehouse --sizes 20 --seeds 1,2 --hours 1 --check
+    agvfleet campaign --sizes 8 --seeds 1-4 --cluster tcp://127.0.0.1:8786
 
-Runs one shift per fleet size and seed (:mod:`sim.campaign`), two or more at a time, and
-prints a table per fleet size: jobs released and done, collisions, stuck events (an AGV
+Runs one shift per fleet size and seed (:mod:`sim.campaign`), two or more at a time (in
+local processes, or on a Dask distributed cluster with ``--cluster``), and prints a table
+per fleet size: jobs released, done and open at the end, collisions, stuck events (an AGV
 with a job and no progress for over 120 s), deadlocks resolved, yields, parking orders
 abandoned, the closest AGVs and people came, throughput, lead time and utilisation; then
-every stuck event and contact with where it happened. With ``--out`` each shift's record
-is kept as JSON, and a campaign run again with the same folder runs only the shifts it
-lacks. Exit status 0 when it ran; with ``--check``, 3 when a fleet size missed the bar
-(any collision or stuck event, or a job unaccounted for).
+each size's verdict part by part (collisions, stuck, accounted, backlog in hours of work,
+lead time p95, against the site's ``carries_plan`` bounds) and every stuck event and
+contact with where it happened. With ``--out`` each shift's record is kept as JSON, and a
+campaign run again with the same folder runs only the shifts it lacks. Exit status 0 when it
+ran; with ``--check``, 3 when a fleet size missed the bar.
 """
 
 from __future__ import annotations
@@ -18,17 +21,18 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import sys
 import tempfile
 from collections.abc import Mapping
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, Future, wait
 from pathlib import Path
 from typing import TextIO
 
 from agvfleet.cli import UserError
+from agvfleet.commands.options import add_pool_arguments, check_pool_arguments, shift_pool
 from fleet.site import load_site
 from sim.campaign import (
+    Bar,
     ShiftRecord,
     ShiftSpec,
     SizeSummary,
@@ -36,9 +40,10 @@ from sim.campaign import (
     run_shift,
     shift_path,
     summarise,
+    write_shift,
 )
 
-__all__ = ["parse_seeds", "register", "run"]
+__all__ = ["check_demand_scale", "parse_seeds", "print_verdicts", "register", "run"]
 
 # the exit status of a campaign that ran and missed the bar (with --check)
 BAR_MISSED = 3
@@ -61,13 +66,14 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    help="the purely reactive fleet (the baseline)")
     p.add_argument("--demand-scale", type=float, default=None,
                    help="multiply every job generator's rate by this (default: the site's)")
-    p.add_argument("--workers", type=int, default=os.cpu_count() or 1,
-                   help="shifts run at once (default: the number of cores)")
+    add_pool_arguments(p)
     p.add_argument("--out", type=Path, default=None,
                    help="keep each shift's record here as JSON; shifts already there are "
                         "not run again (default: a temporary folder)")
     p.add_argument("--check", action="store_true",
-                   help=f"exit with status {BAR_MISSED} when a fleet size misses the bar")
+                   help=f"exit with status {BAR_MISSED} when a fleet size misses the bar (a "
+                        "collision, a stuck AGV, a job unaccounted for, or the plan not "
+                        "carried: backlog or lead time p95 over the site's bounds)")
     p.add_argument("--json", action="store_true",
                    help="print every shift's record as one JSON list after the table")
     p.set_defaults(func=run)
@@ -103,45 +109,50 @@ def _sizes(text: str, available: int, site: str) -> list[int]:
     return sizes
 
 
+def check_demand_scale(value: float | None) -> None:
+    """Refuse a --demand-scale that is not a positive number (None: the site's own)."""
+    if value is not None and not (math.isfinite(value) and value > 0):
+        raise UserError(f"--demand-scale must be a positive number, got {value}")
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the campaign's missing shifts, print the table; see the module docstring."""
     if not (math.isfinite(args.hours) and args.hours > 0):
         raise UserError(f"--hours must be a positive number, got {args.hours}")
-    if args.workers < 1:
-        raise UserError(f"--workers must be at least 1, got {args.workers}")
-    if args.demand_scale is not None and not (math.isfinite(args.demand_scale)
-                                              and args.demand_scale > 0):
-        raise UserError(f"--demand-scale must be a positive number, got {args.demand_scale}")
+    hours = float(args.hours)
+    check_pool_arguments(args)
+    check_demand_scale(args.demand_scale)
     site = load_site(args.site)          # a bad site fails here, before any shift runs
     sizes = _sizes(args.sizes, len(site.agvs), site.name)
     seeds = parse_seeds(args.seeds)
-    specs = [ShiftSpec(args.site, n, s, args.hours, not args.no_coordination,
+    specs = [ShiftSpec(args.site, n, s, hours, not args.no_coordination,
                        args.demand_scale) for n in sizes for s in seeds]
     with tempfile.TemporaryDirectory(prefix="agvfleet-campaign-") as scratch:
         folder = args.out if args.out is not None else Path(scratch)
         folder.mkdir(parents=True, exist_ok=True)
         records = {spec: load_shift(shift_path(folder, spec), spec) for spec in specs}
         todo = [spec for spec, record in records.items() if record is None]
-        print(f"agvfleet campaign: {site.name}, {len(specs)} shifts of {args.hours:g} h "
-              f"({len(specs) - len(todo)} already in {folder}), {len(todo)} to run on "
-              f"{min(args.workers, max(len(todo), 1))} workers", file=sys.stderr)
-        with ProcessPoolExecutor(max_workers=args.workers) as pool:
+        with shift_pool(args) as pool:
+            print(f"agvfleet campaign: {site.name}, {len(specs)} shifts of {hours:g} h "
+                  f"({len(specs) - len(todo)} already in {folder}), {len(todo)} to run on "
+                  f"{pool.where}", file=sys.stderr)
             running: dict[Future[ShiftRecord], ShiftSpec] = {
-                pool.submit(run_shift, spec): spec for spec in todo}
+                pool.executor.submit(run_shift, spec): spec for spec in todo}
             while running:
                 done, _ = wait(running, return_when=FIRST_COMPLETED)
                 for future in done:
                     spec = running.pop(future)
                     record = future.result()
-                    _write(shift_path(folder, spec), record)
+                    write_shift(shift_path(folder, spec), record)
                     records[spec] = record
                     print(f"  {spec.agvs} AGVs seed {spec.seed}: "
                           f"{record['kpis']['stuck_events']} stuck, "
                           f"{record['kpis']['collisions']} collisions",
                           file=sys.stderr)
     finished = [r for spec in specs if (r := records[spec]) is not None]
-    summaries = summarise(finished)
-    _print_table(site.name, args, summaries, sys.stdout)
+    summaries = summarise(finished, Bar.of_site(site))
+    _print_table(site.name, args, hours, summaries, sys.stdout)
+    print_verdicts(summaries, sys.stdout)
     _print_scenes(finished, sys.stdout)
     if args.json:
         print(json.dumps(finished, sort_keys=True))
@@ -149,28 +160,32 @@ def run(args: argparse.Namespace) -> int:
     return BAR_MISSED if args.check and missed else 0
 
 
-def _write(path: Path, record: ShiftRecord) -> None:
-    """Write a record whole or not at all (a crash mid-write leaves no half file)."""
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(record, sort_keys=True), encoding="utf-8")
-    tmp.replace(path)
-
-
-def _print_table(site: str, args: argparse.Namespace, summaries: Mapping[int, SizeSummary],
-                 out: TextIO) -> None:
-    mode = "reactive (coordination off)" if args.no_coordination else "coordination on"
-    print(f"{site}, {args.hours:g} h shifts, {mode}, demand x"
-          f"{args.demand_scale if args.demand_scale is not None else 1:g}", file=out)
-    print(f"{'AGVs':>4} {'shifts':>6} {'released':>8} {'done':>6} {'acctd':>5} "
-          f"{'collis':>6} {'stuck':>5} {'dl res':>6} {'yields':>9} {'parking':>7} "
-          f"{'AGV gap':>7} {'person':>6} {'jobs/h':>6} {'lead s':>6} {'util':>5}  bar",
-          file=out)
+def print_verdicts(summaries: Mapping[int, SizeSummary], out: TextIO) -> None:
+    """Each size's verdict, part by part, on one line."""
+    print("verdict per fleet size (every part on every seed):", file=out)
     for n, s in summaries.items():
-        print(f"{n:>4} {len(s.seeds):>6} {s.released:>8} {s.completed:>6} "
+        parts = "; ".join(f"{p.name} {p.found} {'ok' if p.met else 'MISSED'}"
+                          for p in s.verdict.parts())
+        print(f"  {n:>3} AGVs: {'carries the plan' if s.meets_bar else 'bar MISSED'}: "
+              f"{parts}", file=out)
+
+
+def _print_table(site: str, args: argparse.Namespace, hours: float,
+                 summaries: Mapping[int, SizeSummary], out: TextIO) -> None:
+    mode = "reactive (coordination off)" if args.no_coordination else "coordination on"
+    print(f"{site}, {hours:g} h shifts, {mode}, demand x"
+          f"{args.demand_scale if args.demand_scale is not None else 1:g}", file=out)
+    print(f"{'AGVs':>4} {'shifts':>6} {'released':>8} {'done':>6} {'open':>5} {'acctd':>5} "
+          f"{'collis':>6} {'stuck':>5} {'dl res':>6} {'yields':>9} {'parking':>7} "
+          f"{'AGV gap':>7} {'person':>6} {'jobs/h':>6} {'lead s':>6} {'p95 s':>6} "
+          f"{'util':>5}  bar", file=out)
+    for n, s in summaries.items():
+        print(f"{n:>4} {len(s.seeds):>6} {s.released:>8} {s.completed:>6} {s.backlog:>5} "
               f"{'yes' if s.accounted else 'NO':>5} {s.collisions:>6} {s.stuck:>5} "
               f"{s.deadlocks_resolved:>6} {f'{s.yields[0]}-{s.yields[1]}':>9} "
               f"{s.parking_abandoned:>7} {s.min_agv_gap_m:>7.2f} {s.min_person_gap_m:>6.2f} "
-              f"{s.jobs_per_hour:>6.1f} {_figure(s.lead_time_s, 0):>6} {s.utilisation:>5.2f}  "
+              f"{s.jobs_per_hour:>6.1f} {_figure(s.lead_time_s, 0):>6} "
+              f"{_figure(s.lead_time_p95_s, 0):>6} {s.utilisation:>5.2f}  "
               f"{'met' if s.meets_bar else 'MISSED'}", file=out)
 
 

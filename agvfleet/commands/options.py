@@ -1,16 +1,27 @@
 """Options and checks that several sub-commands share: the site, the zenoh connection,
-the fleet size."""
+the fleet size, where a campaign's shifts run."""
 
 from __future__ import annotations
 
 import argparse
 import os
+import re
+from collections.abc import Callable
+from concurrent.futures import Executor, ProcessPoolExecutor
 
 from agvfleet.cli import UserError
 from fleet.site import Site
 from fleet.transport import DEFAULT_ENDPOINT
 
-__all__ = ["add_connection_arguments", "check_agvs", "site_argument"]
+__all__ = [
+    "ShiftPool",
+    "add_connection_arguments",
+    "add_pool_arguments",
+    "check_agvs",
+    "check_pool_arguments",
+    "shift_pool",
+    "site_argument",
+]
 
 
 def site_argument(parser: argparse.ArgumentParser) -> None:
@@ -37,3 +48,72 @@ def check_agvs(agvs: int | None, site: Site) -> None:
     if agvs is not None and not 1 <= agvs <= len(site.agvs):
         raise UserError(f"--agvs must be 1..{len(site.agvs)} for site {site.name!r}, "
                         f"got {agvs}")
+
+
+class ShiftPool:
+    """Where a campaign's shifts run: a local process pool or a Dask distributed cluster.
+
+    ``executor`` is a :class:`concurrent.futures.Executor` either way; ``slots`` is how many
+    shifts it runs at once; ``where`` says which, for the progress line.
+    """
+
+    def __init__(self, executor: Executor, slots: int, where: str,
+                 close: Callable[[], None]) -> None:
+        self.executor = executor
+        self.slots = slots
+        self.where = where
+        self._close = close
+
+    def __enter__(self) -> ShiftPool:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._close()
+
+
+def add_pool_arguments(parser: argparse.ArgumentParser) -> None:
+    """--workers (a local process pool) and --cluster (a Dask distributed scheduler)."""
+    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1,
+                        help="shifts run at once in local processes (default: the number of "
+                             "cores, here %(default)s)")
+    parser.add_argument("--cluster", metavar="ADDRESS", default=None,
+                        help="run the shifts on a running Dask distributed cluster instead, "
+                             "e.g. tcp://127.0.0.1:8786 (its workers must import this "
+                             "agvfleet and read the site file at the same path)")
+
+
+def check_pool_arguments(args: argparse.Namespace) -> None:
+    """Refuse a bad --workers or --cluster before anything runs."""
+    if args.workers < 1:
+        raise UserError(f"--workers must be at least 1, got {args.workers}")
+    if args.cluster is not None and not _CLUSTER_ADDRESS.fullmatch(args.cluster):
+        raise UserError(f"--cluster {args.cluster!r} is not a scheduler address such as "
+                        "tcp://127.0.0.1:8786")
+
+
+_CLUSTER_ADDRESS = re.compile(r"(tcp|tls)://[^\s/:]+:\d{1,5}")
+
+
+def shift_pool(args: argparse.Namespace, timeout_s: float = 10.0) -> ShiftPool:
+    """The pool ``--workers``/``--cluster`` ask for (use it in a ``with``); a cluster that
+    does not answer within ``timeout_s`` seconds, or has no worker, is a UserError."""
+    if args.cluster is None:
+        pool = ProcessPoolExecutor(max_workers=args.workers)
+        return ShiftPool(pool, args.workers, f"{args.workers} local workers",
+                         lambda: pool.shutdown(cancel_futures=True))
+    from distributed import Client  # only a clustered run pays for importing Dask
+
+    try:
+        client = Client(args.cluster, timeout=timeout_s,  # type: ignore[no-untyped-call]
+                        set_as_default=False)
+    except OSError as exc:
+        raise UserError(f"--cluster {args.cluster}: no Dask scheduler answered within "
+                        f"{timeout_s:g} s ({type(exc).__name__})") from None
+    threads = sum(client.nthreads().values())  # type: ignore[no-untyped-call]
+    if threads == 0:
+        client.close()  # type: ignore[no-untyped-call]
+        raise UserError(f"--cluster {args.cluster}: the scheduler has no worker")
+    # pure=False: every submission is run, never taken for another one's cached result
+    executor = client.get_executor(pure=False)  # type: ignore[no-untyped-call]
+    return ShiftPool(executor, threads, f"the Dask cluster at {args.cluster} ({threads} "
+                     "threads)", client.close)

@@ -318,6 +318,15 @@ production:
   - {name: shipping, kind: shipping, pickup: [FG1, FG2], dropoff: [DOCK1, DOCK2], rate_per_h: 15, priority: 5, deadline_slack_s: 1800, mass_kg: 600}
 demand_scale: 1.0
 
+# When a fleet carries this plan (agvfleet campaign --check, agvfleet size), besides no
+# collision, no stuck AGV and every job accounted for: the jobs open at the shift's end
+# are under backlog_h hours of the fleet's work at the rate it finished jobs (a fleet that
+# keeps up finishes them as fast as the plan releases them: one hour of demand), and the
+# 95th percentile of the lead times of the jobs done (release to drop-off) is under
+# lead_time_p95_s. These are the defaults; half an hour is the deadline slack of the
+# finished-goods, ink and shipping jobs.
+carries_plan: {backlog_h: 1.0, lead_time_p95_s: 1800}
+
 # Traffic zones, for coordination; the simulator does not use them.
 # The three lanes between the presses and the west lane are one-lane aisles
 # used in both directions: same_direction lets a convoy through and keeps
