@@ -23,6 +23,8 @@ COMMANDS: tuple[tuple[str, str, str], ...] = (
     ("sim", "agvfleet.commands.sim", "simulate a site's fleet in lockstep and print its KPIs"),
     ("campaign", "agvfleet.commands.campaign",
      "many seeded shifts per fleet size: does the site carry its production plan?"),
+    ("size", "agvfleet.commands.size",
+     "the smallest fleet that carries the site's production plan on every seed"),
     ("router", "agvfleet.commands.router",
      "run the zenoh router every agvfleet process connects to"),
     ("acl", "agvfleet.commands.router",
