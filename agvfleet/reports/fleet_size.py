@@ -5,6 +5,7 @@ matplotlib runs with the Agg backend: files only, never a window."""
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import matplotlib
@@ -12,6 +13,8 @@ import matplotlib
 matplotlib.use("Agg")  # files only, never a window
 
 import matplotlib.pyplot as plt
+from matplotlib.artist import Artist
+from matplotlib.ticker import MaxNLocator
 
 from sim.campaign import Bar, ShiftRecord, backlog_hours, verdict
 
@@ -33,28 +36,37 @@ def plot_fleet_size(records: list[ShiftRecord], bar: Bar, answer: int | None, ti
     for ax, (key, label, bound) in zip(axes.flat, _PANELS, strict=True):
         values = [(int(r["kpis"]["agvs"]),  # type: ignore[call-overload]
                    _figure(r, key), verdict([r["kpis"]], bar).carries) for r in records]
-        finite = [v for _, v, _ in values if v == v and v != float("inf")]
+        finite = [v for _, v, _ in values if math.isfinite(v)]
         limit = bar.lead_time_p95_s if bound == "lead" else bar.backlog_h if bound else None
-        top = max([*finite, limit or 0.0, 1e-9]) * 1.15
+        top = max([*finite, limit or 0.0]) * 1.15 or 1.0
         for carries, colour, name in ((True, "tab:green", "carries the plan"),
                                       (False, "tab:red", "misses the bar")):
-            xs = [n for n, _, c in values if c is carries]
-            ys = [v if v == v and v != float("inf") else top for _, v, c in values
-                  if c is carries]
-            ax.scatter(xs, ys, color=colour, label=name, zorder=3, s=28)
+            points = [(n, v) for n, v, c in values if c is carries and math.isfinite(v)]
+            ax.scatter([n for n, _ in points], [v for _, v in points], color=colour,
+                       label=name, zorder=3, s=28)
+            endless = [n for n, v, c in values if c is carries and not math.isfinite(v)]
+            if endless:
+                ax.scatter(endless, [top] * len(endless), color=colour, marker="^", zorder=3,
+                           s=40, label="none (no job done), drawn at the top")
         if limit is not None:
-            ax.axhline(limit, color="grey", linestyle="--", linewidth=1, label="bound")
+            ax.axhline(limit, color="grey", linestyle="--", linewidth=1, label="the bar's bound")
         if answer is not None:
             ax.axvline(answer, color="tab:blue", linewidth=1, alpha=0.6,
                        label=f"answer: {answer} AGVs")
-        ax.set_ylim(0, top * 1.05)
+        ax.set_ylim(0, top * 1.08)
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))   # fleet sizes are whole
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
     for ax in axes[1]:
         ax.set_xlabel("fleet size (AGVs)")
-    axes.flat[0].legend(loc="best", fontsize=8)
+    legend: dict[str, Artist] = {}
+    for ax in axes.flat:
+        for handle, text in zip(*ax.get_legend_handles_labels(), strict=True):
+            legend.setdefault(text, handle)
+    fig.legend(list(legend.values()), list(legend), loc="lower center", ncol=len(legend),
+               fontsize=8, frameon=False)
     fig.suptitle(title)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.04, 1, 1))
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
@@ -64,4 +76,4 @@ def _figure(record: ShiftRecord, key: str) -> float:
     if key == "backlog_h":
         return backlog_hours(record["kpis"])
     value = record["kpis"][key]
-    return float("inf") if value is None else float(value)  # type: ignore[arg-type]
+    return math.inf if value is None else float(value)  # type: ignore[arg-type]
