@@ -21,6 +21,7 @@ import argparse
 import math
 import sys
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
 from typing import TextIO
 
@@ -107,7 +108,8 @@ def run(args: argparse.Namespace) -> int:
             print(f"agvfleet size: {site.name}, sizes {smallest}-{largest}, seeds "
                   f"{args.seeds}, {format_duration(args.duration)} shifts, on {pool.where}; "
                   f"records in {folder}", file=sys.stderr)
-            result = find_fleet_size(plan, folder, pool.executor, pool.slots, note=_note)
+            result = find_fleet_size(plan, folder, pool.executor, pool.slots,
+                                     note=_noter(bar))
     png = args.png or (args.out / "fleet-size.png" if args.out is not None
                        else Path(f"{site.name}-fleet-size.png"))
     from agvfleet.reports.fleet_size import plot_fleet_size  # matplotlib only when drawing
@@ -119,10 +121,15 @@ def run(args: argparse.Namespace) -> int:
     return 0 if result.answer is not None else NO_SIZE
 
 
-def _note(spec: ShiftSpec, record: ShiftRecord, loaded: bool, carries: bool) -> None:
-    print(f"  {spec.agvs} AGVs seed {spec.seed}: "
-          f"{'carries the plan' if carries else 'misses the bar'}"
-          f"{' (from the folder)' if loaded else ''}", file=sys.stderr)
+def _noter(bar: Bar) -> Callable[[ShiftSpec, ShiftRecord, bool, bool], None]:
+    """The progress line of each shift judged, with the parts of the bar it missed."""
+    def note(spec: ShiftSpec, record: ShiftRecord, loaded: bool, carries: bool) -> None:
+        missed = [f"{p.name} {p.found}" for p in verdict([record["kpis"]], bar).parts()
+                  if not p.met]
+        print(f"  {spec.agvs} AGVs seed {spec.seed}: "
+              f"{'carries the plan' if carries else 'misses the bar: ' + '; '.join(missed)}"
+              f"{' (from the folder)' if loaded else ''}", file=sys.stderr, flush=True)
+    return note
 
 
 def _report(site: str, plan: SizingPlan, result: SizingResult, png: Path,

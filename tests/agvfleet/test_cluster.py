@@ -80,12 +80,12 @@ def _records(text: str) -> list[dict[str, object]]:
 
 
 def _tasks_run(address: str) -> int:
-    """How many shifts the scheduler has seen run to the end."""
+    """How many shifts the scheduler has seen computed (a task prefix counts every task
+    that ever reached a state: "memory" once per result)."""
     with Client(address, timeout=30, set_as_default=False) as client:  # type: ignore[no-untyped-call]
         return int(client.run_on_scheduler(  # type: ignore[no-untyped-call]
             lambda dask_scheduler: sum(
-                prefix.state_counts.get("memory", 0) + prefix.state_counts.get("released", 0)
-                + prefix.state_counts.get("forgotten", 0)
+                prefix.state_counts.get("memory", 0)
                 for name, prefix in dask_scheduler.task_prefixes.items()
                 if name.startswith("run_shift"))))
 
