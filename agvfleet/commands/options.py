@@ -101,7 +101,11 @@ def shift_pool(args: argparse.Namespace, timeout_s: float = 10.0) -> ShiftPool:
         pool = ProcessPoolExecutor(max_workers=args.workers)
         return ShiftPool(pool, args.workers, f"{args.workers} local workers",
                          lambda: pool.shutdown(cancel_futures=True))
-    from distributed import Client  # only a clustered run pays for importing Dask
+    try:
+        from distributed import Client  # only a clustered run pays for importing Dask
+    except ImportError:
+        raise UserError("--cluster needs Dask distributed: pip install 'agvfleet[cluster]'") \
+            from None
 
     try:
         client = Client(args.cluster, timeout=timeout_s,  # type: ignore[no-untyped-call]
