@@ -4,9 +4,15 @@ The search assumes that the bar is monotone in the fleet size: if ``n`` AGVs car
 on every seed, so do ``n + 1``. (More AGVs can add congestion, so this is an assumption, not
 a law; the search checks only the sizes it needs, and the answer always comes with the size
 one below it tried and failing, unless the answer is the smallest size allowed.) Under it,
-:class:`SizeSearch` gallops up from the smallest size, doubling, until a size carries the
-plan, then bisects between the largest size that failed and the smallest that carried:
-about ``2 log2(answer)`` sizes tried instead of every size.
+:class:`SizeSearch` goes up from the smallest size until a size carries the plan, then
+bisects between the largest size that failed and the smallest that carried. Going up, a
+size that failed having done some jobs says how many AGVs the demand needs at its rate per
+AGV (its size times the jobs released over the jobs done): the next size is that estimate
+(at least one more; never two single steps in a row, so that a fleet that fails for another
+reason than throughput is still passed over quickly), else the double. An estimate that
+carries the plan is checked first with one AGV fewer. When the estimates are right that is
+three sizes or so; without them (no job done) doubling and bisection try about
+``2 log2(answer)`` sizes; never every size.
 
 A size is judged on its campaign: one shift per seed (:func:`sim.campaign.run_shift`), at
 most as many at once as the pool runs; it fails as soon as one shift fails, and its seeds
@@ -26,6 +32,7 @@ Example::
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from collections.abc import Callable
 from concurrent.futures import FIRST_COMPLETED, Executor, Future, wait
@@ -65,26 +72,40 @@ class SizeSearch:
         self._failed = smallest - 1      # the largest size known to fail (or below the range)
         self._carried = largest + 1      # the smallest size known to carry (or above it)
         self._next = smallest
+        self._single_step = False            # the last step up was one AGV
+        self._estimated = False              # the next size is an estimate from a shortfall
         self.tried: dict[int, bool] = {}
 
     def next_size(self) -> int | None:
         """The size to judge next, or None when the answer is known."""
         return None if self._carried - self._failed <= 1 else self._next
 
-    def record(self, size: int, carries: bool) -> None:
-        """The verdict on ``size`` (the one :meth:`next_size` gave)."""
+    def record(self, size: int, carries: bool, shortfall: float | None = None) -> None:
+        """The verdict on ``size`` (the one :meth:`next_size` gave); ``shortfall`` is, for a
+        size that failed, the jobs released over the jobs done (>= 1; None: not known)."""
         if not self._failed < size < self._carried:
             raise ValueError(f"size {size} is outside the open range "
                              f"{self._failed}..{self._carried} still searched")
         self.tried[size] = carries
+        estimated, self._estimated = self._estimated, False
         if carries:
+            first = self._carried > self.largest
             self._carried = size
-        else:
-            self._failed = size
-        if self._carried > self.largest:        # nothing carried yet: gallop up
-            self._next = min(2 * self._failed, self.largest)
-        else:
+            # an estimate that carried is checked first with one AGV fewer: where it was
+            # right, that ends the search
+            self._next = size - 1 if first and estimated else (self._failed + size) // 2
+            return
+        self._failed = size
+        if self._carried <= self.largest:
             self._next = (self._failed + self._carried) // 2
+            return
+        step = 2 * self._failed              # nothing carried yet: up
+        if shortfall is not None and math.isfinite(shortfall):
+            estimate = max(math.ceil(size * shortfall - 1e-9), size + 1)
+            if not (estimate == size + 1 and self._single_step):
+                step, self._estimated = estimate, True
+        self._single_step = step == size + 1
+        self._next = min(step, self.largest)
 
     @property
     def answer(self) -> int | None:
@@ -152,7 +173,8 @@ def find_fleet_size(plan: SizingPlan, folder: Path, executor: Executor, slots: i
     while (size := search.next_size()) is not None:
         judged = _judge(plan, size, folder, _Pool(executor, slots, shift), note, counts)
         records += judged
-        search.record(size, verdict([r["kpis"] for r in judged], plan.bar).carries)
+        kpis = [r["kpis"] for r in judged]
+        search.record(size, verdict(kpis, plan.bar).carries, _shortfall(kpis))
     return SizingResult(answer=search.answer, tried=dict(search.tried),
                         summaries=summarise(records, plan.bar), records=records,
                         shifts_run=counts["run"], shifts_loaded=counts["loaded"])
@@ -205,6 +227,19 @@ def _judge(plan: SizingPlan, size: int, folder: Path, pool: _Pool, note: ShiftNo
             if note is not None:
                 note(spec, record, False, carries)
     return judged
+
+
+def _shortfall(kpis: list[dict[str, object]]) -> float | None:
+    """Jobs released over jobs done in these shifts (None when none was done)."""
+    released = sum(_count(k["jobs_released"]) for k in kpis)
+    done = sum(_count(k["jobs_completed"]) for k in kpis)
+    return released / done if done > 0 else None
+
+
+def _count(value: object) -> int:
+    if not isinstance(value, int):
+        raise TypeError(f"a count of jobs should be an integer, got {value!r}")
+    return value
 
 
 def _carries(record: ShiftRecord, bar: Bar) -> bool:

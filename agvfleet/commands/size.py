@@ -4,8 +4,9 @@
     agvfleet size mine.yaml --seeds 1-5 --duration 8h --demand-scale 1.5 --sizes 4-20
     agvfleet size --seeds 1-5 --cluster tcp://127.0.0.1:8786 --out size_run/
 
-Searches the fleet sizes (:mod:`sim.sizing`: doubling up from the smallest until a size
-carries the plan on every seed, then bisecting; a size fails as soon as one seed fails),
+Searches the fleet sizes (:mod:`sim.sizing`: up from the smallest, to the size a failing
+size's shortfall suggests or the double, until a size carries the plan on every seed, then
+bisecting; a size fails as soon as one seed fails),
 running each size's shifts in local processes or on a Dask distributed cluster. Prints the
 sizes tried (jobs per hour, lead time p95, backlog in hours of work, utilisation, the verdict
 and the parts that missed), the answer with its margin on each bound, and the shifts around

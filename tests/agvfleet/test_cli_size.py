@@ -13,7 +13,7 @@ from agvfleet.cli import main
 # ten minutes of site time at twice the plan's demand: one AGV falls behind (its backlog
 # is over an hour of its work), two keep up (the search: 1 fails, 2 carries)
 _SEARCH = ["size", "printing-factory", "--seeds", "1", "--duration", "10m",
-           "--demand-scale", "2", "--sizes", "1-3", "--workers", "1"]
+           "--demand-scale", "2", "--sizes", "1-2", "--workers", "1"]
 
 
 @pytest.mark.timeout(600)
