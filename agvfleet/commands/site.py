@@ -17,7 +17,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from agvfleet.cli import UserError
+from agvfleet.cli import DefaultsHelpFormatter, UserError
 from fleet.site import Site, SiteError, load_site, site_json_schema
 
 __all__ = ["register", "run_check", "run_render", "run_schema"]
@@ -29,13 +29,15 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                                            "draw it to a PNG.")
     actions = p.add_subparsers(dest="action", metavar="ACTION", required=True)
     check = actions.add_parser(
-        "check", help="everything a run would refuse, one line per problem",
+        "check", formatter_class=DefaultsHelpFormatter,
+        help="everything a run would refuse, one line per problem",
         description="Load the site and drive its grid as the dispatcher would; print every "
                     "problem as FILE: WHERE: WHAT (exit 1), or a one-line summary (exit 0).")
     check.add_argument("site", help="a site file or a bundled site name")
     check.set_defaults(func=run_check)
     schema = actions.add_parser(
-        "schema", help="the JSON Schema of site files (for editors)",
+        "schema", formatter_class=DefaultsHelpFormatter,
+        help="the JSON Schema of site files (for editors)",
         description="Print the JSON Schema generated from the site model, or write it to a "
                     "file. Editors with the YAML language server use it when a site file's "
                     "first line is `# yaml-language-server: $schema=PATH-OR-URL`.")
@@ -43,7 +45,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                         help="write the schema here (default: print it)")
     schema.set_defaults(func=run_schema)
     render = actions.add_parser(
-        "render", help="draw the site to a PNG with legend, scale bar and labels",
+        "render", formatter_class=DefaultsHelpFormatter,
+        help="draw the site to a PNG with legend, scale bar and labels",
         description="Draw the map, stations, walkways, zones, pallet areas and AGV starts to "
                     "a PNG.")
     render.add_argument("site", help="a site file or a bundled site name")
