@@ -58,6 +58,7 @@ from __future__ import annotations
 
 import fcntl
 import itertools
+import json
 import os
 import socket
 import sqlite3
@@ -358,13 +359,23 @@ class JobStore:
             raise
 
     def _upgrade_from_1(self) -> None:
-        """Schema 1 -> 2: events gain ``actor`` (NULL for every event before)."""
+        """Schema 1 -> 2: events gain ``actor`` (NULL for every event before), and each job's
+        priority goes from the old 0..1000 scale, on which a site's priority p was 10 p, to
+        the one scale 0..10 (p; an old priority over 100 becomes 10)."""
         db = self._conn
         db.execute("BEGIN IMMEDIATE")
         try:
             # another process may have upgraded it between our look and our lock
             if int(db.execute("PRAGMA user_version").fetchone()[0]) == 1:
                 db.execute("ALTER TABLE events ADD COLUMN actor TEXT")
+                rows = db.execute("SELECT id, body FROM jobs").fetchall()
+                for job_id, body in rows:
+                    data = json.loads(body)
+                    old = data.get("priority")
+                    if isinstance(old, int | float) and old > 0:
+                        data["priority"] = min(10, round(old / 10))
+                        db.execute("UPDATE jobs SET body = ? WHERE id = ?",
+                                   (json.dumps(data, separators=(",", ":")), job_id))
                 db.execute("PRAGMA user_version=2")
             db.execute("COMMIT")
         except BaseException:

@@ -100,10 +100,17 @@ def test_a_store_of_schema_1_is_upgraded_and_keeps_its_events(tmp_path: Path) ->
     with JobStore(path) as store:
         job = store.submit(transport(), at=0.0).job
         store.transition(job.id, JobState.ASSIGNED, at=1.0, agv="v1")
+        urgent = store.submit(transport(priority=8), at=0.0).job
     with sqlite3.connect(path) as db:                   # as schema 1 wrote it
         db.execute("ALTER TABLE events DROP COLUMN actor")
+        db.execute("UPDATE jobs SET body = json_set(body, '$.priority', 80) WHERE id = ?",
+                   (urgent.id,))
+        db.execute("UPDATE jobs SET body = json_set(body, '$.priority', 1000) WHERE id = ?",
+                   (job.id,))
         db.execute("PRAGMA user_version=1")
     with JobStore(path) as store:
+        assert store.get(urgent.id).priority == 8       # 0..1000 (80) to 0..10
+        assert store.get(job.id).priority == 10         # the top of both scales
         assert [(e.to_state, e.actor) for e in store.events(job.id)] == [
             (JobState.QUEUED, None), (JobState.ASSIGNED, None)]
         store.transition(job.id, JobState.QUEUED, at=2.0, actor="ben")
