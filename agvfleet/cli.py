@@ -38,6 +38,10 @@ COMMANDS: tuple[tuple[str, str, str], ...] = (
     ("agent", "agvfleet.commands.agent", "run one AGV's agent over zenoh"),
     ("world", "agvfleet.commands.world", "serve a site's simulated vehicles over zenoh"),
     ("job", "agvfleet.commands.job", "submit, follow, cancel and list jobs over zenoh"),
+    ("agv", "agvfleet.commands.agv",
+     "list AGVs; pause, resume, park or charge one (the dispatcher's AGV API over zenoh)"),
+    ("api", "agvfleet.commands.api",
+     "serve the HTTP API and the web console for the factory's systems and operators"),
     ("up", "agvfleet.commands.up", "run router, dispatcher, agents and world as processes"),
 )
 _HELP = {name: text for name, _, text in COMMANDS}

@@ -11,6 +11,7 @@ from enum import StrEnum
 from pathlib import Path
 
 __all__ = [
+    "AgvCommandRejected",
     "FleetError",
     "IllegalTransitionError",
     "JobRejected",
@@ -46,6 +47,24 @@ class JobRejected(FleetError, ValueError):  # noqa: N818 - a verdict, the name t
         self.code = RejectCode(code)
         self.reason = reason
         super().__init__(f"{self.code.value}: {reason}")
+
+
+class AgvCommandRejected(FleetError, ValueError):  # noqa: N818 - a verdict, like JobRejected
+    """An operator's command for one AGV that the dispatcher will not carry out: ``code``
+    is ``unknown_agv`` (no such AGV in the fleet) or ``command_refused`` (the AGV cannot do
+    it now: lost, busy, already out of service...), ``reason`` says why.
+
+    Example: ``raise AgvCommandRejected("command_refused", "agv03 is lost")``.
+    """
+
+    CODES = frozenset({"unknown_agv", "command_refused"})
+
+    def __init__(self, code: str, reason: str) -> None:
+        if code not in self.CODES:
+            raise ValueError(f"AgvCommandRejected code must be one of {sorted(self.CODES)}")
+        self.code = code
+        self.reason = reason
+        super().__init__(f"{code}: {reason}")
 
 
 class IllegalTransitionError(FleetError, ValueError):

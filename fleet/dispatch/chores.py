@@ -46,8 +46,15 @@ def lift_expired_blocks(fs: FleetState, now: float) -> None:
 
 def care_for_idle(fs: FleetState, record: AgvRecord, now: float) -> None:
     """An idle AGV with no pending job: to a charger if it needs one, else (or with every
-    charger taken) to a parking spot once idle for ``park_after_s``."""
-    if record.pose is None or not record.agent_free:
+    charger taken) to a parking spot once idle for ``park_after_s``; one out of service to
+    a parking spot at once; a paused one nowhere."""
+    if record.pose is None or not record.agent_free or record.paused:
+        return
+    if record.out_of_service:
+        if not at_parking(fs, record):
+            spot = free_station(fs, fs.parking, record)
+            if spot is not None:
+                send_order(fs, record, OrderKind.PARK, now, station=spot)
         return
     if fs.energy.needs_charge(record.energy_wh):
         charger = free_station(fs, fs.chargers, record)

@@ -14,6 +14,9 @@ it from its callbacks and a timer.
 - :meth:`on_state` follows an agent's VDA 5050 state (:mod:`fleet.dispatch.following`):
   order accepted or rejected, pick and drop started and finished, the order done; each
   job transition is written to the store *before* anything acts on it.
+- :meth:`command` carries out an operator's command for one AGV (pause, resume, out of
+  service, in service, charge now: :mod:`fleet.dispatch.operator`); :meth:`agv_status`
+  and :meth:`agv_statuses` tell what the dispatcher knows of each AGV.
 - :meth:`on_agent_lost` handles a vanished agent (:func:`fleet.dispatch.watchdog.agent_lost`):
   a job not yet picked up goes back to the queue; a job whose load may be on board goes
   to RECOVERY (never lost, never silently redone).
@@ -57,14 +60,16 @@ from fleet.dispatch.config import DispatcherConfig
 from fleet.dispatch.fleet_state import FleetState, Outgoing, log
 from fleet.dispatch.fleet_view import AgvMode, AgvRecord
 from fleet.dispatch.following import bind_open_jobs, follow_state
+from fleet.dispatch.operator import agv_status, carry_out
 from fleet.dispatch.refuges import break_deadlocks
 from fleet.dispatch.rounds import run_round
 from fleet.dispatch.sending import send_cancel, send_move
 from fleet.dispatch.store import JobStore, Submission
 from fleet.dispatch.watchdog import agent_lost, watch_progress
 from fleet.energy import EnergyModel
-from fleet.errors import JobRejected, RejectCode
+from fleet.errors import AgvCommandRejected, JobRejected, RejectCode
 from fleet.jobs import LOAD_MAY_BE_ON_BOARD, Job, JobSpec, JobState
+from fleet.protocol.agvs_api import AgvCommandKind, AgvStatus
 from fleet.protocol.topics import Subtopic
 from fleet.protocol.vda5050 import InstantActions, State
 from fleet.protocol.wire import site_timestamp
@@ -167,6 +172,29 @@ class Dispatcher:
     def agv(self, serial: str) -> AgvRecord:
         """The dispatcher's record of one AGV (read it, do not change it)."""
         return self._fleet.agvs[serial]
+
+    def agv_status(self, serial: str) -> AgvStatus:
+        """What the AGV API tells of one AGV (AgvCommandRejected ``unknown_agv`` if none)."""
+        record = self._fleet.agvs.get(serial)
+        if record is None:
+            raise AgvCommandRejected("unknown_agv", f"no AGV {serial!r} in this fleet")
+        return agv_status(self._fleet, record)
+
+    def agv_statuses(self) -> tuple[AgvStatus, ...]:
+        """Every AGV's status, in site order."""
+        return tuple(agv_status(self._fleet, r) for r in self._fleet.agvs.values())
+
+    # ======================================================= operators' commands
+    def command(self, serial: str, command: AgvCommandKind, *, by: str, at: float,
+                reason: str | None = None) -> AgvStatus:
+        """Carry out an operator's command for one AGV (:mod:`fleet.dispatch.operator`):
+        pause, resume, out of service, in service, charge now; recorded with ``by``.
+        AgvCommandRejected, and nothing changed, if it cannot be done."""
+        record = carry_out(self._fleet, serial, command, by=by, at=at, reason=reason)
+        if command is AgvCommandKind.OUT_OF_SERVICE and record.mode is AgvMode.IDLE:
+            # to a parking spot now, not at the next chores
+            care_for_idle(self._fleet, record, at)
+        return agv_status(self._fleet, record)
 
     def take_outgoing(self) -> list[Outgoing]:
         """The messages to send, oldest first; the outbox is emptied."""

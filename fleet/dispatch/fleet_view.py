@@ -83,6 +83,10 @@ class AgvRecord:
     errors: tuple[str, ...] = field(default_factory=tuple)
     no_route_since: float | None = None    # our order's agent has reported no route since
     refuge_sent_at: float = -math.inf      # when we last sent it to a refuge for no route
+    paused: bool = False                   # an operator paused it (startPause sent)
+    out_of_service: bool = False           # an operator took it out: no jobs, parked
+    # the operators' commands, newest last: (site time s, command, by, reason)
+    commands: list[tuple[float, str, str, str | None]] = field(default_factory=list)
 
     @property
     def id(self) -> str:
@@ -91,5 +95,7 @@ class AgvRecord:
 
     @property
     def available(self) -> bool:
-        """Whether a dispatch round may give it a job now (idle, or parking: pre-emptible)."""
-        return self.pending_job_id is None and self.mode in (AgvMode.IDLE, AgvMode.PARKING)
+        """Whether a dispatch round may give it a job now (idle, or parking: pre-emptible;
+        in service and not paused)."""
+        return (self.pending_job_id is None and self.mode in (AgvMode.IDLE, AgvMode.PARKING)
+                and not (self.paused or self.out_of_service))

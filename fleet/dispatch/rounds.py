@@ -140,8 +140,9 @@ def urgency(job: Job) -> tuple[int, float, str]:
 def snapshot(fs: FleetState, record: AgvRecord, now: float) -> AgvSnapshot | None:
     """The AGV as a round sees it, or None if it cannot take a job: idle or parking (free
     now, unless it needs a charge first), or carrying a load and able to reach its drop-off
-    with charge to spare (free there after the drop)."""
-    if record.pose is None:
+    with charge to spare (free there after the drop). A paused AGV, or one out of
+    service, takes none."""
+    if record.pose is None or record.paused or record.out_of_service:
         return None
     cap = record.config.payload_kg
     if record.mode in (AgvMode.IDLE, AgvMode.PARKING):

@@ -9,7 +9,9 @@ One :class:`DispatcherService` wraps one transport-free
   and watches the agents' liveliness tokens on their ``connection`` topic: a token gone
   (while this node itself has its router) is an agent lost;
 - it serves the job API on ``fleet/{site}/jobs/*`` (submit, cancel, list, and a job id for
-  its status) and ``fleet/{site}/dispatcher/report``, publishes each job's state on
+  its status), the AGV API on ``fleet/{site}/agvs/*`` (list, a serial number for its
+  status, and the operators' commands: :mod:`fleet.protocol.agvs_api`) and
+  ``fleet/{site}/dispatcher/report``, publishes each job's state on
   ``fleet/{site}/jobs/{jobId}`` when it changes (after each call into the dispatcher: the
   steps of one state report, say PICKING then TO_DROPOFF, come as the last of them),
   sends the orders and instant actions of the outbox, and holds the token
@@ -53,7 +55,7 @@ from fleet.dispatch.assignment import Policy
 from fleet.dispatch.dispatcher import Dispatcher, DispatcherConfig, Outgoing
 from fleet.dispatch.store import JobStore
 from fleet.dispatch.traffic_service import PendingLease, TrafficDesk
-from fleet.errors import FleetError, JobRejected, UnknownJobError
+from fleet.errors import AgvCommandRejected, FleetError, JobRejected, UnknownJobError
 from fleet.jobs import JobState
 from fleet.protocol import (
     JobCancel,
@@ -74,7 +76,14 @@ from fleet.protocol import (
     jobs_status_pattern,
     parse_agv_topic,
 )
+from fleet.protocol.agvs_api import (
+    AgvCommand,
+    AgvCommandReply,
+    AgvListReply,
+    AgvStatusReply,
+)
 from fleet.protocol.jobs_api import unprintable
+from fleet.protocol.topics import RESERVED_AGV_WORDS, agvs_pattern
 from fleet.protocol.traffic import WaitReport
 from fleet.protocol.vda5050 import Connection, ConnectionState, Factsheet, State
 from fleet.protocol.wire import site_timestamp
@@ -284,6 +293,8 @@ class DispatcherService:
             enter(serve_bytes(self.session, jobs_status_pattern(site), self._jobs_query,
                               name=self.name))
             enter(serve_bytes(self.session, report_key(site), self._report_query,
+                              name=self.name))
+            enter(serve_bytes(self.session, agvs_pattern(site), self._agvs_query,
                               name=self.name))
             if self.dispatcher.config.coordination:
                 enter(self.desk.serve_on(self.session, self._put))
@@ -704,6 +715,51 @@ class DispatcherService:
 
         if "*" in job_id or not job_id:
             return JobStatusReply(error=api_error(UnknownJobError(job_id or "(empty)")))
+        return self._call(work)
+
+    # ============================================================ the AGV API
+    def _agvs_query(self, key: str, payload: bytes, parameters: Mapping[str, str]) -> bytes:
+        what = key.rsplit("/", 1)[-1]
+        if what == "list":
+            def listing() -> AgvListReply:
+                t = self.clock.now()
+                return AgvListReply(t=t if math.isfinite(t) else 0.0,
+                                    agvs=self.dispatcher.agv_statuses())
+            return self._call(listing).to_json()
+        if what == "command":
+            return self._command(payload).to_json()
+
+        def one() -> AgvStatusReply:
+            try:
+                return AgvStatusReply(agv=self.dispatcher.agv_status(what))
+            except AgvCommandRejected as exc:
+                return AgvStatusReply(error=api_error(exc))
+
+        if "*" in what or what in RESERVED_AGV_WORDS:
+            return AgvStatusReply(error=api_error(AgvCommandRejected(
+                "unknown_agv", f"no AGV {what!r} in this fleet"))).to_json()
+        return self._call(one).to_json()
+
+    def _command(self, payload: bytes) -> AgvCommandReply:
+        try:
+            request = AgvCommand.from_json(payload)
+        except ProtocolError as exc:
+            log.warning("%s: refused an AGV command: %s", self.name, _loggable(str(exc)))
+            return AgvCommandReply(error=api_error(exc))
+
+        def work() -> AgvCommandReply:
+            try:
+                status = self.dispatcher.command(request.agv, request.command, by=request.by,
+                                                 at=self.clock.now(), reason=request.reason)
+            except AgvCommandRejected as exc:
+                log.info("%s: did not %s %r for %s: %s", self.name, request.command.value,
+                         request.agv, _loggable(request.by), _loggable(exc.reason))
+                return AgvCommandReply(error=api_error(exc))
+            log.info("%s: %s %s by %s", self.name, request.agv, request.command.value,
+                     _loggable(request.by))
+            self._flush()
+            return AgvCommandReply(agv=status)
+
         return self._call(work)
 
     def _counters(self) -> dict[str, int]:

@@ -43,7 +43,13 @@ from typing import Annotated, Self
 
 from pydantic import Field, model_validator
 
-from fleet.errors import IllegalTransitionError, JobRejected, StoreError, UnknownJobError
+from fleet.errors import (
+    AgvCommandRejected,
+    IllegalTransitionError,
+    JobRejected,
+    StoreError,
+    UnknownJobError,
+)
 from fleet.jobs import Job, JobSpec, JobState
 from fleet.protocol.errors import ProtocolError
 from fleet.protocol.wire import ApiModel
@@ -85,6 +91,8 @@ class ApiErrorCode(StrEnum):
     INVALID_MESSAGE = "invalid_message"          # the request is not a valid message
     ILLEGAL_TRANSITION = "illegal_transition"    # the lifecycle does not allow it
     INTERNAL_ERROR = "internal_error"            # the dispatcher failed; retry later
+    UNKNOWN_AGV = "unknown_agv"                  # no AGV with that serial number
+    COMMAND_REFUSED = "command_refused"          # the AGV cannot carry out the command now
 
 
 class ApiError(ApiModel):
@@ -104,6 +112,9 @@ def api_error(exc: Exception) -> ApiError:
     """
     if isinstance(exc, JobRejected):
         return ApiError(code=ApiErrorCode(exc.code.value), message=exc.reason)
+    if isinstance(exc, AgvCommandRejected):
+        return ApiError(code=ApiErrorCode(exc.code), message=exc.reason, field="agv"
+                        if exc.code == "unknown_agv" else None)
     if isinstance(exc, ProtocolError):
         return ApiError(
             code=ApiErrorCode.INVALID_MESSAGE, message=str(exc), field=exc.field or None

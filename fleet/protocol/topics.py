@@ -26,11 +26,16 @@ from fleet.protocol.wire import check_identifier
 __all__ = [
     "INTERFACE_NAME",
     "MAJOR_VERSION",
+    "RESERVED_AGV_WORDS",
     "RESERVED_JOB_WORDS",
     "AgvTopic",
     "Subtopic",
     "agv_topic",
     "agv_topic_pattern",
+    "agvs_command_key",
+    "agvs_list_key",
+    "agvs_pattern",
+    "agvs_status_key",
     "dispatcher_alive_key",
     "job_key",
     "jobs_cancel_key",
@@ -45,6 +50,7 @@ __all__ = [
 INTERFACE_NAME = "uagv"
 MAJOR_VERSION = "v2"
 RESERVED_JOB_WORDS = frozenset({"submit", "cancel", "list"})
+RESERVED_AGV_WORDS = frozenset({"command", "list"})
 
 
 class Subtopic(StrEnum):
@@ -141,6 +147,29 @@ def job_key(site: str, job_id: str) -> str:
 def jobs_status_pattern(site: str) -> str:
     """Subscribe to every job's status (also matches the three service keys; filter them)."""
     return f"{_site(site)}/jobs/*"
+
+
+def agvs_list_key(site: str) -> str:
+    """Queryable: an AgvList in (or nothing), an AgvListReply out."""
+    return f"{_site(site)}/agvs/list"
+
+
+def agvs_command_key(site: str) -> str:
+    """Queryable: an AgvCommand in, an AgvCommandReply out."""
+    return f"{_site(site)}/agvs/command"
+
+
+def agvs_status_key(site: str, serial: str) -> str:
+    """Queryable: one AGV's AgvStatusReply."""
+    check_identifier("serialNumber", serial)
+    if serial in RESERVED_AGV_WORDS:
+        raise KeyExprError("serialNumber", serial, "is reserved for an AGV-API service key")
+    return f"{_site(site)}/agvs/{serial}"
+
+
+def agvs_pattern(site: str) -> str:
+    """The dispatcher's queryable for the AGV API: ``fleet/{site}/agvs/*``."""
+    return f"{_site(site)}/agvs/*"
 
 
 def dispatcher_alive_key(site: str) -> str:

@@ -17,10 +17,12 @@ common name of its client certificate (mutual TLS). Roles:
   connection (topic and token), paths and intents; may watch the dispatcher's liveliness
   token.
 - dispatcher: the only publisher of orders and instant actions; reads every vehicle topic and
-  token and the agents' wait reports; serves ``fleet/{site}/jobs/**``, the zone leases
-  (``fleet/{site}/traffic/*/lease``) and its report (``fleet/{site}/dispatcher/report``),
+  token and the agents' wait reports; serves ``fleet/{site}/jobs/**``, the AGV API
+  ``fleet/{site}/agvs/*``, the zone leases (``fleet/{site}/traffic/*/lease``) and its report
+  (``fleet/{site}/dispatcher/report``),
   publishes job states; holds the ``fleet/{site}/dispatcher/alive`` token.
-- operator: queries ``fleet/{site}/jobs/**`` (submit, status, cancel, list) and the
+- operator: queries ``fleet/{site}/jobs/**`` (submit, status, cancel, list), the AGV API
+  ``fleet/{site}/agvs/*`` (list, status, commands) and the
   dispatcher's report, and reads everything a viewer reads.
 - viewer: reads ``uagv/v2/**`` and ``fleet/{site}/**`` and their tokens; sends nothing.
 
@@ -132,6 +134,7 @@ def site_access_control(roster: SiteRoster) -> dict[str, Any]:
     vda = f"uagv/v2/{roster.manufacturer}"
     fleet = f"fleet/{roster.site}"
     jobs = f"{fleet}/jobs/**"
+    agvs = f"{fleet}/agvs/*"
     alive = f"{fleet}/dispatcher/alive"
     report = f"{fleet}/dispatcher/report"
     leases = f"{fleet}/traffic/*/lease"
@@ -199,8 +202,9 @@ def site_access_control(roster: SiteRoster) -> dict[str, Any]:
         _rule("dispatcher learns who listens to it", "egress", ["declare_subscriber"],
               ["uagv/v2/**", f"{fleet}/**"]),
         _rule("dispatcher holds its liveliness token", "ingress", ["liveliness_token"], [alive]),
-        _rule("dispatcher serves the job API", "ingress", ["declare_queryable", "reply"], [jobs]),
-        _rule("dispatcher is asked the job API", "egress", ["query"], [jobs]),
+        _rule("dispatcher serves the job and AGV APIs", "ingress",
+              ["declare_queryable", "reply"], [jobs, agvs]),
+        _rule("dispatcher is asked the job and AGV APIs", "egress", ["query"], [jobs, agvs]),
         _rule("dispatcher serves zone leases and its report", "ingress",
               ["declare_queryable", "reply"], [leases, report]),
         _rule("dispatcher is asked for leases and its report", "egress", ["query"],
@@ -214,9 +218,10 @@ def site_access_control(roster: SiteRoster) -> dict[str, Any]:
     viewer = _read_rules("viewers read everything:", ["uagv/v2/**", f"{fleet}/**"])
     rules += viewer
     operator = [
-        _rule("operators query the job API", "ingress", ["query"], [jobs, report]),
-        _rule("operators get job API replies", "egress", ["reply", "declare_queryable"],
-              [jobs, report]),
+        _rule("operators query the job and AGV APIs", "ingress", ["query"],
+              [jobs, agvs, report]),
+        _rule("operators get job and AGV API replies", "egress",
+              ["reply", "declare_queryable"], [jobs, agvs, report]),
     ]
     rules += operator
     policy("operators", roster.operators, [r["id"] for r in operator + viewer])
