@@ -101,3 +101,13 @@ def test_the_contract_breaks_on_an_upward_import_inside_a_function(tmp_path: Pat
     broken = subprocess.run(lint, cwd=tmp_path, capture_output=True, text=True, check=False)
     assert broken.returncode != 0
     assert "fleet.jobs -> fleet.dispatch.store" in broken.stdout
+
+
+def test_the_api_is_a_room_beside_the_dispatcher_and_the_viewer() -> None:
+    (layers,) = [c["layers"] for c in CONFIG["contracts"] if c["type"] == "layers"]
+    rooms = next(layer for layer in layers if "fleet.dispatch" in layer)
+    assert {r.strip() for r in rooms.split("|")} == {"agents", "fleet.dispatch", "fleet.viewer",
+                                                     "fleet.api"}
+    edge = next(c for c in CONFIG["contracts"] if c["id"] == "http-at-the-edge")
+    assert "fleet.api" not in edge["source_modules"]
+    assert {"fastapi", "uvicorn"} <= set(edge["forbidden_modules"])

@@ -700,6 +700,11 @@ class DispatcherService:
             jobs = self.dispatcher.store.jobs(states)
             if request.agv is not None:
                 jobs = [j for j in jobs if j.assigned_agv == request.agv]
+            if request.station is not None:
+                jobs = [j for j in jobs if request.station in (j.pickup, j.dropoff)]
+            if request.since is not None:
+                since = request.since
+                jobs = [j for j in jobs if j.created_at >= since]
             return JobListReply(jobs=tuple(JobStatus.from_job(j) for j in jobs[:request.limit]),
                                 total=len(jobs))
 

@@ -233,7 +233,9 @@ class JobCancelReply(_JobReply):
 
 
 class JobList(ApiModel):
-    """Which jobs to list: ``states`` (None: all), one ``agv``'s only, at most ``limit``.
+    """Which jobs to list: ``states`` (None: all), one ``agv``'s only, those picking up or
+    dropping off at ``station`` only, those created at or after ``since`` (s of site time)
+    only; at most ``limit``.
 
     An empty payload is a JobList with the defaults.
     """
@@ -242,6 +244,8 @@ class JobList(ApiModel):
 
     states: tuple[JobState, ...] | None = None
     agv: Annotated[str, Field(min_length=1, max_length=128)] | None = None
+    station: Annotated[str, Field(min_length=1, max_length=128)] | None = None
+    since: Annotated[float, Field(allow_inf_nan=False)] | None = None
     limit: Annotated[int, Field(ge=1, le=MAX_LIST_LIMIT)] = 100
 
     @classmethod
