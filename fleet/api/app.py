@@ -284,8 +284,11 @@ def _map_png(site: Site) -> bytes:
 
 
 def _field_of(loc: tuple[int | str, ...]) -> str:
-    parts = [str(p) for p in loc if p not in ("body", "query", "path", "header")]
-    return ".".join(parts)
+    """The field a validation error's location names: the parameter's name for a query,
+    path or header parameter (not which of a repeated one), the dotted path in a body."""
+    if len(loc) >= 2 and loc[0] in ("query", "path", "header"):
+        return str(loc[1])
+    return ".".join(str(p) for p in loc if p != "body")
 
 
 def build_app(site: Site, link: DispatcherLink, hub: EventHub, tokens: Tokens, *,
