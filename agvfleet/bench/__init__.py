@@ -40,6 +40,9 @@ BENCHMARKS: tuple[Benchmark, ...] = (
     Benchmark("transport", "agvfleet.bench.transport",
               "dispatcher over zenoh: states ingested per s and CPU at 100 AGVs x 10 Hz, "
               "job submit -> order latency p50/p99"),
+    Benchmark("api", "agvfleet.bench.api",
+              "HTTP API at 100 AGVs reporting: GET AGV list and one job p50/p99, submit -> "
+              "order p99 over HTTP, the round time with 20 event-stream clients"),
     Benchmark("sim", "agvfleet.bench.sim",
               "fleet simulator: real-time factor at 5-50 AGVs and where the time goes"),
     Benchmark("fleet", "agvfleet.bench.fleet",

@@ -265,6 +265,9 @@ class DispatcherService:
         self.desk = TrafficDesk(dispatcher, site=config.site, name=config.name)
         self.states_ingested = 0
         self.states_dropped = 0
+        # the dispatcher's ticks and the wall time spent in them (round time), us
+        self.ticks = 0
+        self.tick_us = 0
 
     # ================================================================= running
     def run(self, stop: threading.Event) -> None:
@@ -584,7 +587,7 @@ class DispatcherService:
             self._publish_job_changes()
         if late:
             log.warning("%s: tick %d was overtaken by the next one", self.name, clock.tick)
-        deliveries = self._send(self.dispatcher.tick(t))
+        deliveries = self._send(self._timed_tick(t))
         self._publish_job_changes()
         message = SimDispatched(tick=clock.tick, t=t, deliveries=deliveries)
         self.session.put(dispatched_key(self.config.site), message.to_json(), encoding=JSON,
@@ -596,8 +599,16 @@ class DispatcherService:
 
     # ============================================================ free running
     def _tick_now(self) -> None:
-        self._send(self.dispatcher.tick(self.clock.now()))
+        self._send(self._timed_tick(self.clock.now()))
         self._publish_job_changes()
+
+    def _timed_tick(self, t: float) -> list[Outgoing]:
+        """The dispatcher's tick at site time ``t``, its wall time counted."""
+        start = time.perf_counter_ns()
+        outgoing = self.dispatcher.tick(t)
+        self.ticks += 1
+        self.tick_us += (time.perf_counter_ns() - start) // 1000
+        return outgoing
 
     def _flush(self) -> None:
         """After each call into the dispatcher: publish the jobs it changed, and send what it
@@ -768,8 +779,10 @@ class DispatcherService:
         return self._call(work)
 
     def _counters(self) -> dict[str, int]:
-        """The dispatcher's counters, with its traffic desk's figures."""
-        return {**self.dispatcher.counters, **self.desk.counters()}
+        """The dispatcher's counters, with its traffic desk's figures and its ticks (how
+        many, and the wall time spent in them, us)."""
+        return {**self.dispatcher.counters, **self.desk.counters(), "ticks": self.ticks,
+                "tick_us": self.tick_us}
 
     def _report_query(self, key: str, payload: bytes, parameters: Mapping[str, str]) -> bytes:
         try:

@@ -149,7 +149,7 @@ function renderAgvRow(agv) {
     body.insertBefore(row, after || null);
   }
   row.querySelector(".serial").textContent = agv.serial;
-  const flags = [agv.connection !== "online" ? agv.connection : "",
+  const flags = [agv.connection !== "online" && agv.connection !== agv.mode ? agv.connection : "",
     agv.paused ? "paused" : "", agv.out_of_service ? "out of service" : "",
     agv.stuck ? "stuck" : "", ...agv.errors].filter(Boolean);
   row.querySelector(".mode").textContent = agv.mode + (flags.length ? ` (${flags.join(", ")})` : "");
