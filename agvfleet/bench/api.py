@@ -11,7 +11,9 @@ and ``agvfleet api`` as separate processes, as in ``agvfleet bench transport``):
   ``--round-period 0`` so that a round may follow every submission.
 - **event-stream clients**: the dispatcher's mean round time (wall time of its ticks, from
   its report's ``ticks`` and ``tick_us``) over a window with no client, then over one with
-  ``--sse-clients`` clients reading the event stream. Goal: no more than 10 % higher.
+  ``--sse-clients`` clients reading the event stream, a job submitted over HTTP every
+  0.5 s in both. Goal: no more than 10 % higher. On a machine with fewer cores than
+  processes the clients' CPU is the dispatcher's too: say how loaded it was.
 
     agvfleet bench api                            # 100 AGVs x 10 Hz
     agvfleet bench api --agvs 50 --window 10 --json api.json
@@ -76,6 +78,7 @@ def _percentile(values: list[float], q: float) -> float:
 class _Figures:
     agv_list_ms: list[float]
     job_ms: list[float]
+    refused: dict[str, int]
     submit_ms: list[float]
     submitted: int
     round_alone_ms: float
@@ -120,14 +123,19 @@ def run(args: argparse.Namespace, out: TextIO = sys.stdout) -> int:
     return 0
 
 
-def _timed(client: httpx.Client, path: str, count: int) -> list[float]:
+def _timed(client: httpx.Client, path: str, count: int) -> tuple[list[float], dict[str, int]]:
+    """Times (ms) of the answered GETs, and how many were refused, by problem code."""
     times = []
+    refused: dict[str, int] = {}
     for _ in range(count):
         t0 = time.perf_counter()
         response = client.get(path)
-        times.append(1000 * (time.perf_counter() - t0))
-        response.raise_for_status()
-    return times
+        if response.status_code == 200:
+            times.append(1000 * (time.perf_counter() - t0))
+        else:
+            code = str(response.json().get("code", response.status_code))
+            refused[code] = refused.get(code, 0) + 1
+    return times, refused
 
 
 def _round_ms(session: Any, window: float) -> float:
@@ -177,6 +185,34 @@ class _Listeners:
             thread.join(timeout=35.0)
 
 
+class _Feeder:
+    """A job submitted over HTTP every ``every`` s while it runs (keys from ``first``)."""
+
+    def __init__(self, base_url: str, *, first: int, every: float = 0.5) -> None:
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self._feed, args=(base_url, first, every),
+                                       daemon=True)
+
+    def _feed(self, base_url: str, first: int, every: float) -> None:
+        headers = {"Authorization": f"Bearer {_TOKEN}"}
+        with httpx.Client(base_url=base_url, headers=headers, timeout=30.0) as client:
+            k = first
+            while not self.stop.wait(every):
+                pickup, dropoff = _ROUTES[k % len(_ROUTES)]
+                client.post("/api/v1/jobs", json={"pickup": pickup, "dropoff": dropoff,
+                                                  "load": {"mass_kg": 300.0}},
+                            headers={"Idempotency-Key": f"bench-{k}"})
+                k += 1
+
+    def __enter__(self) -> _Feeder:
+        self.thread.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop.set()
+        self.thread.join(timeout=35.0)
+
+
 def _measure(args: argparse.Namespace, endpoint: str, base_url: str) -> _Figures:
     orders = _Orders()
     submitted: dict[str, float] = {}
@@ -186,7 +222,6 @@ def _measure(args: argparse.Namespace, endpoint: str, base_url: str) -> _Figures
                            name="bench"), \
             httpx.Client(base_url=base_url, headers=headers, timeout=30.0) as http:
         time.sleep(args.warmup)
-        round_alone = _round_ms(session, args.window)
         for k in range(args.jobs):
             pickup, dropoff = _ROUTES[k % len(_ROUTES)]
             body = {"pickup": pickup, "dropoff": dropoff, "load": {"mass_kg": 300.0}}
@@ -198,16 +233,20 @@ def _measure(args: argparse.Namespace, endpoint: str, base_url: str) -> _Figures
             time.sleep(max(args.jobs_every - (time.perf_counter() - t0), 0.0))
         time.sleep(0.5)        # the last orders on their way
         job_id = next(iter(submitted), "job-000001")
-        agv_list = _timed(http, "/api/v1/agvs", args.gets)
-        job = _timed(http, f"/api/v1/jobs/{job_id}", args.gets)
-        with _Listeners(base_url, args.sse_clients) as listeners:
-            time.sleep(2.0)    # every client connected and past its first snapshot
-            round_with = _round_ms(session, args.window)
-            connected, events = listeners.connected, listeners.events
+        agv_list, agv_refused = _timed(http, "/api/v1/agvs", args.gets)
+        job, job_refused = _timed(http, f"/api/v1/jobs/{job_id}", args.gets)
+        # the same work in both windows: a job every 0.5 s, over HTTP
+        with _Feeder(base_url, first=args.jobs):
+            round_alone = _round_ms(session, args.window)
+            with _Listeners(base_url, args.sse_clients) as listeners:
+                time.sleep(2.0)    # every client connected and past its first snapshot
+                round_with = _round_ms(session, args.window)
+                connected, events = listeners.connected, listeners.events
     with orders.lock:
         latencies = [1000 * (orders.arrived[j] - t) for j, t in submitted.items()
                      if j in orders.arrived]
-    return _Figures(agv_list_ms=agv_list, job_ms=job, submit_ms=latencies,
+    return _Figures(agv_list_ms=agv_list, job_ms=job, refused={**agv_refused, **{
+                        f"job {k}": v for k, v in job_refused.items()}}, submit_ms=latencies,
                     submitted=len(submitted), round_alone_ms=round_alone,
                     round_with_sse_ms=round_with, sse_connected=connected, sse_events=events)
 
@@ -227,7 +266,7 @@ def _figures_json(f: _Figures) -> dict[str, object]:
     return {
         "get_agvs_p50_ms": _percentile(f.agv_list_ms, 50), "get_agvs_p99_ms": agv99,
         "get_job_p50_ms": _percentile(f.job_ms, 50), "get_job_p99_ms": job99,
-        "submit_order_n": len(f.submit_ms), "submitted": f.submitted,
+        "get_refused": f.refused, "submit_order_n": len(f.submit_ms), "submitted": f.submitted,
         "submit_order_p50_ms": _percentile(f.submit_ms, 50), "submit_order_p99_ms": sub99,
         "round_alone_ms": f.round_alone_ms, "round_with_sse_ms": f.round_with_sse_ms,
         "round_rise": _rise(f), "sse_connected": f.sse_connected, "sse_events": f.sse_events,
@@ -253,6 +292,8 @@ def _report(args: argparse.Namespace, f: _Figures, out: TextIO) -> None:
     print(f"  submit -> order (n={len(f.submit_ms)} of {f.submitted})  p50 {sub50:6.2f} ms  "
           f"p99 {sub99:6.2f} ms   goal p99 < {SUBMIT_P99_GOAL_MS:g} ms: "
           f"{_met(sub99 < SUBMIT_P99_GOAL_MS)}", file=out)
+    if f.refused:
+        print(f"  GETs refused: {f.refused}", file=out)
     rise = _rise(f)
     print(f"  round time: {f.round_alone_ms:.3f} ms alone, {f.round_with_sse_ms:.3f} ms with "
           f"{f.sse_connected} of {args.sse_clients} event-stream clients ({f.sse_events} "

@@ -471,12 +471,13 @@ def build_app(site: Site, link: DispatcherLink, hub: EventHub, tokens: Tokens, *
                 raise ApiProblemError(503, "dispatcher_unavailable", str(exc).splitlines()[0],
                                  headers={"Retry-After": "5"}) from None
 
-    @app.get(f"{API_PREFIX}/agvs", tags=["agvs"], responses=_PROBLEMS)
-    def list_agvs(holder: ViewerDep) -> list[AgvOut]:
+    @app.get(f"{API_PREFIX}/agvs", tags=["agvs"], response_model=list[AgvOut],
+             responses=_PROBLEMS)
+    def list_agvs(holder: ViewerDep) -> Response:
         """Every AGV, in site order (as of the latest AGV list, at most a poll period
         old)."""
         _fresh()
-        return [agv_out(a) for a in hub.agvs()[1]]
+        return Response(hub.agvs_json(), media_type="application/json")
 
     @app.get(f"{API_PREFIX}/agvs/{{serial}}", tags=["agvs"], responses=_PROBLEMS)
     def get_agv(serial: SerialPath, holder: ViewerDep) -> AgvOut:

@@ -8,7 +8,8 @@ dispatcher's worker.
 
 :class:`EventHub` makes the event stream: job transitions as the dispatcher publishes them
 (``fleet/{site}/jobs/{jobId}``), the AGVs' states as one AGV-list query every
-``agv_period_s`` (however many clients listen, so the rate at the dispatcher is bounded),
+``agv_period_s`` (however many clients listen, so the rate at the dispatcher is bounded)
+of which only the AGVs that changed (more than the time of their last state) are sent,
 and alerts it derives from them (an AGV lost, stuck, with a new error; a job to RECOVERY
 or FAILED). Each client has a queue of at most ``client_queue`` events; a client that
 falls behind loses its oldest events (and is told how many), never slows the others.
@@ -127,6 +128,7 @@ class EventHub:
         self._seq = itertools.count(1)
         self._lock = threading.Lock()
         self._agvs: dict[str, AgvStatus] = {}
+        self._list_json: bytes | None = None
         self.t = 0.0                                  # site time of the last AGV list, s
         self.first_t = 0.0                            # and of the first one (the shift's start)
         self.polled = threading.Event()               # set once an AGV list came
@@ -158,6 +160,18 @@ class EventHub:
         with self._lock:
             return self.t, list(self._agvs.values())
 
+    def agvs_json(self) -> bytes:
+        """The latest AGV list as the JSON array the API answers with (made once per
+        list, however many clients ask)."""
+        with self._lock:
+            cached = self._list_json
+            agvs = list(self._agvs.values())
+        if cached is None:
+            cached = json.dumps([self._agv_view(a) for a in agvs]).encode()
+            with self._lock:
+                self._list_json = cached
+        return cached
+
     def agv(self, serial: str) -> AgvStatus | None:
         """The latest status of one AGV (None: not in the fleet)."""
         with self._lock:
@@ -167,6 +181,7 @@ class EventHub:
         """A fresher status of one AGV (a command's reply)."""
         with self._lock:
             self._agvs[status.serial] = status
+            self._list_json = None
         self._emit("agvs", json.dumps({"t": self.t, "agvs": [self._agv_view(status)]}))
 
     def refresh(self) -> None:
@@ -193,10 +208,11 @@ class EventHub:
             self.t = reply.t
             for agv in reply.agvs:
                 before = self._agvs.get(agv.serial)
-                if before != agv:
+                if before is None or _seen(before) != _seen(agv):
                     changed.append(agv)
                     alerts += _agv_alerts(before, agv, reply.t)
                 self._agvs[agv.serial] = agv
+            self._list_json = None
         self.polled.set()
         if changed:
             self._emit("agvs", json.dumps({"t": reply.t,
@@ -258,6 +274,12 @@ class EventHub:
                 queue.get_nowait()                   # the oldest goes: never block the rest
                 client.dropped += 1
             queue.put_nowait(event)
+
+
+def _seen(agv: AgvStatus) -> AgvStatus:
+    """What a change of an AGV is judged on: all but the time of its last state (an AGV
+    standing still reports the same state over and over)."""
+    return agv.model_copy(update={"last_state_at": None})
 
 
 def _agv_alerts(before: AgvStatus | None, now: AgvStatus, t: float) -> list[dict[str, Any]]:
