@@ -144,6 +144,28 @@ def _transport(r: Record) -> list[str]:
             f"{_num(r['window_s'], 0)} s measured.", "", *_table(["figure", "value"], rows), ""]
 
 
+def _api(r: Record) -> list[str]:
+    g = r["goals"]
+    rows = [
+        ["GET /api/v1/agvs, p50 / p99", f"{_num(r['get_agvs_p50_ms'], 2)} / "
+                                        f"{_num(r['get_agvs_p99_ms'], 2)} ms"],
+        ["GET /api/v1/jobs/ID, p50 / p99", f"{_num(r['get_job_p50_ms'], 2)} / "
+                                           f"{_num(r['get_job_p99_ms'], 2)} ms "
+                                           f"(goal p99 < {g['get_p99_ms']:g} ms for both: "
+                                           f"{_met(g['get_met'])})"],
+        ["job submit -> order over HTTP, p50 / p99",
+         f"{_num(r['submit_order_p50_ms'], 2)} / {_num(r['submit_order_p99_ms'], 2)} ms "
+         f"(n = {r['submit_order_n']}; goal p99 < {g['submit_p99_ms']:g} ms: "
+         f"{_met(g['submit_met'])})"],
+        ["dispatcher round time, alone / with event-stream clients",
+         f"{_num(r['round_alone_ms'], 3)} / {_num(r['round_with_sse_ms'], 3)} ms, "
+         f"{r['sse_connected']} clients (goal rise <= {100 * g['round_rise']:.0f} %: "
+         f"{_met(g['round_met'])})"],
+    ]
+    return ["Router, dispatcher, a load generator and `agvfleet api` as processes on "
+            "loopback.", "", *_table(["figure", "value"], rows), ""]
+
+
 def _sim(r: Record) -> list[str]:
     parts = list(r["cases"][0]["us_per_agv_tick"]) if r["cases"] else []
     measured = any(c["agvs"] == r["goal_agvs"] and c["demand_scale"] == 1.0 for c in r["cases"])
@@ -183,7 +205,8 @@ def _fleet(r: Record) -> list[str]:
 
 
 _RENDER: dict[str, Callable[[Record], list[str]]] = {
-    "planner": _planner, "dwa": _dwa, "transport": _transport, "sim": _sim, "fleet": _fleet}
+    "planner": _planner, "dwa": _dwa, "transport": _transport, "api": _api, "sim": _sim,
+    "fleet": _fleet}
 
 
 def render(records: Sequence[Record], note: str = "") -> str:
