@@ -9,7 +9,9 @@ One :class:`DispatcherService` wraps one transport-free
   and watches the agents' liveliness tokens on their ``connection`` topic: a token gone
   (while this node itself has its router) is an agent lost;
 - it serves the job API on ``fleet/{site}/jobs/*`` (submit, cancel, list, and a job id for
-  its status) and ``fleet/{site}/dispatcher/report``, publishes each job's state on
+  its status), the AGV API on ``fleet/{site}/agvs/*`` (list, a serial number for its
+  status, and the operators' commands: :mod:`fleet.protocol.agvs_api`) and
+  ``fleet/{site}/dispatcher/report``, publishes each job's state on
   ``fleet/{site}/jobs/{jobId}`` when it changes (after each call into the dispatcher: the
   steps of one state report, say PICKING then TO_DROPOFF, come as the last of them),
   sends the orders and instant actions of the outbox, and holds the token
@@ -53,7 +55,7 @@ from fleet.dispatch.assignment import Policy
 from fleet.dispatch.dispatcher import Dispatcher, DispatcherConfig, Outgoing
 from fleet.dispatch.store import JobStore
 from fleet.dispatch.traffic_service import PendingLease, TrafficDesk
-from fleet.errors import FleetError, JobRejected, UnknownJobError
+from fleet.errors import AgvCommandRejected, FleetError, JobRejected, UnknownJobError
 from fleet.jobs import JobState
 from fleet.protocol import (
     JobCancel,
@@ -76,7 +78,14 @@ from fleet.protocol import (
     jobs_status_pattern,
     parse_agv_topic,
 )
+from fleet.protocol.agvs_api import (
+    AgvCommand,
+    AgvCommandReply,
+    AgvListReply,
+    AgvStatusReply,
+)
 from fleet.protocol.jobs_api import unprintable
+from fleet.protocol.topics import RESERVED_AGV_WORDS, agvs_pattern
 from fleet.protocol.traffic import WaitReport
 from fleet.protocol.vda5050 import Connection, ConnectionState, Factsheet, State
 from fleet.protocol.wire import site_timestamp
@@ -258,6 +267,9 @@ class DispatcherService:
         self.desk = TrafficDesk(dispatcher, site=config.site, name=config.name)
         self.states_ingested = 0
         self.states_dropped = 0
+        # the dispatcher's ticks and the wall time spent in them (round time), us
+        self.ticks = 0
+        self.tick_us = 0
 
     # ================================================================= running
     def run(self, stop: threading.Event) -> None:
@@ -286,6 +298,8 @@ class DispatcherService:
             enter(serve_bytes(self.session, jobs_status_pattern(site), self._jobs_query,
                               name=self.name))
             enter(serve_bytes(self.session, report_key(site), self._report_query,
+                              name=self.name))
+            enter(serve_bytes(self.session, agvs_pattern(site), self._agvs_query,
                               name=self.name))
             if self.dispatcher.config.coordination:
                 enter(self.desk.serve_on(self.session, self._put))
@@ -575,7 +589,7 @@ class DispatcherService:
             self._publish_job_changes()
         if late:
             log.warning("%s: tick %d was overtaken by the next one", self.name, clock.tick)
-        deliveries = self._send(self.dispatcher.tick(t))
+        deliveries = self._send(self._timed_tick(t))
         self._publish_job_changes()
         message = SimDispatched(tick=clock.tick, t=t, deliveries=deliveries)
         self.session.put(dispatched_key(self.config.site), message.to_json(), encoding=JSON,
@@ -587,8 +601,16 @@ class DispatcherService:
 
     # ============================================================ free running
     def _tick_now(self) -> None:
-        self._send(self.dispatcher.tick(self.clock.now()))
+        self._send(self._timed_tick(self.clock.now()))
         self._publish_job_changes()
+
+    def _timed_tick(self, t: float) -> list[Outgoing]:
+        """The dispatcher's tick at site time ``t``, its wall time counted."""
+        start = time.perf_counter_ns()
+        outgoing = self.dispatcher.tick(t)
+        self.ticks += 1
+        self.tick_us += (time.perf_counter_ns() - start) // 1000
+        return outgoing
 
     def _flush(self) -> None:
         """After each call into the dispatcher: publish the jobs it changed, and send what it
@@ -718,6 +740,11 @@ class DispatcherService:
             jobs = self.dispatcher.store.jobs(states)
             if request.agv is not None:
                 jobs = [j for j in jobs if j.assigned_agv == request.agv]
+            if request.station is not None:
+                jobs = [j for j in jobs if request.station in (j.pickup, j.dropoff)]
+            if request.since is not None:
+                since = request.since
+                jobs = [j for j in jobs if j.created_at >= since]
             return JobListReply(jobs=tuple(JobStatus.from_job(j) for j in jobs[:request.limit]),
                                 total=len(jobs))
 
@@ -735,9 +762,56 @@ class DispatcherService:
             return JobStatusReply(error=api_error(UnknownJobError(job_id or "(empty)")))
         return self._call(work)
 
+    # ============================================================ the AGV API
+    def _agvs_query(self, key: str, payload: bytes, parameters: Mapping[str, str]) -> bytes:
+        what = key.rsplit("/", 1)[-1]
+        if what == "list":
+            def listing() -> AgvListReply:
+                t = self.clock.now()
+                return AgvListReply(t=t if math.isfinite(t) else 0.0,
+                                    agvs=self.dispatcher.agv_statuses())
+            return self._call(listing).to_json()
+        if what == "command":
+            return self._command(payload).to_json()
+
+        def one() -> AgvStatusReply:
+            try:
+                return AgvStatusReply(agv=self.dispatcher.agv_status(what))
+            except AgvCommandRejected as exc:
+                return AgvStatusReply(error=api_error(exc))
+
+        if "*" in what or what in RESERVED_AGV_WORDS:
+            return AgvStatusReply(error=api_error(AgvCommandRejected(
+                "unknown_agv", f"no AGV {what!r} in this fleet"))).to_json()
+        return self._call(one).to_json()
+
+    def _command(self, payload: bytes) -> AgvCommandReply:
+        try:
+            request = AgvCommand.from_json(payload)
+        except ProtocolError as exc:
+            log.warning("%s: refused an AGV command: %s", self.name, _loggable(str(exc)))
+            return AgvCommandReply(error=api_error(exc))
+
+        def work() -> AgvCommandReply:
+            try:
+                status = self.dispatcher.command(request.agv, request.command, by=request.by,
+                                                 at=self.clock.now(), reason=request.reason)
+            except AgvCommandRejected as exc:
+                log.info("%s: did not %s %r for %s: %s", self.name, request.command.value,
+                         request.agv, _loggable(request.by), _loggable(exc.reason))
+                return AgvCommandReply(error=api_error(exc))
+            log.info("%s: %s %s by %s", self.name, request.agv, request.command.value,
+                     _loggable(request.by))
+            self._flush()
+            return AgvCommandReply(agv=status)
+
+        return self._call(work)
+
     def _counters(self) -> dict[str, int]:
-        """The dispatcher's counters, with its traffic desk's figures."""
-        return {**self.dispatcher.counters, **self.desk.counters()}
+        """The dispatcher's counters, with its traffic desk's figures and its ticks (how
+        many, and the wall time spent in them, us)."""
+        return {**self.dispatcher.counters, **self.desk.counters(), "ticks": self.ticks,
+                "tick_us": self.tick_us}
 
     def _report_query(self, key: str, payload: bytes, parameters: Mapping[str, str]) -> bytes:
         try:

@@ -43,7 +43,13 @@ from typing import Annotated, Literal, Self
 
 from pydantic import Field, model_validator
 
-from fleet.errors import IllegalTransitionError, JobRejected, StoreError, UnknownJobError
+from fleet.errors import (
+    AgvCommandRejected,
+    IllegalTransitionError,
+    JobRejected,
+    StoreError,
+    UnknownJobError,
+)
 from fleet.jobs import Job, JobSpec, JobState
 from fleet.protocol.errors import ProtocolError
 from fleet.protocol.wire import ApiModel
@@ -88,6 +94,8 @@ class ApiErrorCode(StrEnum):
     INVALID_MESSAGE = "invalid_message"          # the request is not a valid message
     ILLEGAL_TRANSITION = "illegal_transition"    # the lifecycle does not allow it
     INTERNAL_ERROR = "internal_error"            # the dispatcher failed; retry later
+    UNKNOWN_AGV = "unknown_agv"                  # no AGV with that serial number
+    COMMAND_REFUSED = "command_refused"          # the AGV cannot carry out the command now
 
 
 class ApiError(ApiModel):
@@ -107,6 +115,9 @@ def api_error(exc: Exception) -> ApiError:
     """
     if isinstance(exc, JobRejected):
         return ApiError(code=ApiErrorCode(exc.code.value), message=exc.reason)
+    if isinstance(exc, AgvCommandRejected):
+        return ApiError(code=ApiErrorCode(exc.code), message=exc.reason, field="agv"
+                        if exc.code == "unknown_agv" else None)
     if isinstance(exc, ProtocolError):
         return ApiError(
             code=ApiErrorCode.INVALID_MESSAGE, message=str(exc), field=exc.field or None
@@ -257,7 +268,9 @@ class JobRecoverReply(_JobReply):
 
 
 class JobList(ApiModel):
-    """Which jobs to list: ``states`` (None: all), one ``agv``'s only, at most ``limit``.
+    """Which jobs to list: ``states`` (None: all), one ``agv``'s only, those picking up or
+    dropping off at ``station`` only, those created at or after ``since`` (s of site time)
+    only; at most ``limit``.
 
     An empty payload is a JobList with the defaults.
     """
@@ -266,6 +279,8 @@ class JobList(ApiModel):
 
     states: tuple[JobState, ...] | None = None
     agv: Annotated[str, Field(min_length=1, max_length=128)] | None = None
+    station: Annotated[str, Field(min_length=1, max_length=128)] | None = None
+    since: Annotated[float, Field(allow_inf_nan=False)] | None = None
     limit: Annotated[int, Field(ge=1, le=MAX_LIST_LIMIT)] = 100
 
     @classmethod
