@@ -4,6 +4,8 @@
     agvfleet router --listen tcp/127.0.0.1:7448
     agvfleet router --config deploy/router.json5
     agvfleet acl plant --manufacturer acme --agent agv-001 --agent agv-002 > acl.json
+    agvfleet acl plant --mqtt --registry mqtt-agvs.yaml > /etc/mosquitto/agvfleet.acl
+    agvfleet acl plant --mqtt --manufacturer acme --agent agv-001 > mosquitto.acl
 """
 
 from __future__ import annotations
@@ -14,9 +16,12 @@ import logging
 import signal
 import sys
 import threading
+from pathlib import Path
 from types import FrameType
 from typing import Any
 
+from agvfleet.cli import UserError
+from fleet.protocol.errors import ProtocolError
 from fleet.transport import (
     DEFAULT_ENDPOINT,
     SiteRoster,
@@ -26,6 +31,8 @@ from fleet.transport import (
     run_router,
     site_access_control,
 )
+from fleet.transport.errors import TransportConfigError
+from fleet.transport.mqtt import MqttAgv, VdaAddress, load_registry, mosquitto_acl, roster_of
 
 __all__ = ["register"]
 
@@ -66,7 +73,8 @@ def register(sub: Any) -> None:
         ),
     )
     acl.add_argument("site", help="site name (the {site} of fleet/{site}/...)")
-    acl.add_argument("--manufacturer", required=True, help="VDA 5050 manufacturer of the AGVs")
+    acl.add_argument("--manufacturer", help="VDA 5050 manufacturer of the AGVs (required "
+                     "unless --mqtt --registry gives each AGV's)")
     acl.add_argument("--agent", action="append", default=[], metavar="SERIAL",
                      help="an AGV serial number, also its user name / certificate CN")
     acl.add_argument("--dispatcher", action="append", metavar="NAME")
@@ -75,6 +83,16 @@ def register(sub: Any) -> None:
     acl.add_argument("--identities", default="usernames",
                      choices=("usernames", "cert_common_names", "both"),
                      help="match names as usrpwd user names, TLS certificate CNs, or both")
+    acl.add_argument("--mqtt", action="store_true",
+                     help="print instead the Mosquitto acl_file of the VDA 5050 topics: each "
+                          "AGV writes only its own state, visualization, connection and "
+                          "factsheet and reads only its own order and instantActions; only "
+                          "the dispatcher writes orders")
+    acl.add_argument("--registry", type=Path, default=None, metavar="FILE",
+                     help="with --mqtt: the AGV registry (YAML: serial, manufacturer, "
+                          "interface, user of each AGV) instead of --agent/--manufacturer")
+    acl.add_argument("--interface", default="uagv",
+                     help="with --mqtt and --agent: the interfaceName of the topics")
     acl.set_defaults(func=print_acl)
 
 
@@ -104,7 +122,12 @@ def run(args: argparse.Namespace) -> int:
 
 
 def print_acl(args: argparse.Namespace) -> int:
-    """Print the access_control section for the roster given on the command line."""
+    """Print the access_control section for the roster given on the command line (or,
+    with ``--mqtt``, the Mosquitto ACL)."""
+    if args.mqtt:
+        return _print_mqtt_acl(args)
+    if args.manufacturer is None:
+        raise UserError("acl: --manufacturer is required")
     roster = SiteRoster(
         site=args.site,
         manufacturer=args.manufacturer,
@@ -116,4 +139,23 @@ def print_acl(args: argparse.Namespace) -> int:
     )
     json.dump({"access_control": site_access_control(roster)}, sys.stdout, indent=2)
     print()
+    return 0
+
+
+def _print_mqtt_acl(args: argparse.Namespace) -> int:
+    master = (args.dispatcher or ["dispatcher"])[0]
+    try:
+        if args.registry is not None:
+            if args.agent:
+                raise UserError("acl --mqtt: give --registry or --agent, not both")
+            agvs = load_registry(args.registry)
+        else:
+            if args.manufacturer is None:
+                raise UserError("acl --mqtt: --manufacturer is required with --agent")
+            agvs = tuple(MqttAgv(VdaAddress(args.manufacturer, s, args.interface), s)
+                         for s in args.agent)
+        text = mosquitto_acl(roster_of(master, agvs))
+    except (ProtocolError, TransportConfigError, ValueError) as exc:
+        raise UserError(f"acl --mqtt: {exc}") from None
+    sys.stdout.write(text)
     return 0
