@@ -37,17 +37,23 @@ _ON_SPOT_M = 0.5    # an AGV this close to a parking spot (m) is parked there
 
 
 def lift_expired_blocks(fs: FleetState, now: float) -> None:
-    """Open again the pickup stations whose ``blocked_retry_s`` is over."""
+    """Open again the pickup stations whose ``blocked_retry_s`` is over, and the AGVs whose
+    hold after a rejected order is."""
     for station, until in list(fs.blocked_until.items()):
         if until <= now:                  # its jobs may be assigned again
             del fs.blocked_until[station]
+            fs.round_needed = True
+    for record in fs.agvs.values():
+        if record.refused_until != -math.inf and record.refused_until <= now:
+            record.refused_until = -math.inf
             fs.round_needed = True
 
 
 def care_for_idle(fs: FleetState, record: AgvRecord, now: float) -> None:
     """An idle AGV with no pending job: to a charger if it needs one, else (or with every
-    charger taken) to a parking spot once idle for ``park_after_s``."""
-    if record.pose is None or not record.agent_free:
+    charger taken) to a parking spot once idle for ``park_after_s``; none while it is held
+    after rejecting an order."""
+    if record.pose is None or not record.agent_free or now < record.refused_until:
         return
     if fs.energy.needs_charge(record.energy_wh):
         charger = free_station(fs, fs.chargers, record)

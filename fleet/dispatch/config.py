@@ -60,6 +60,9 @@ class DispatcherConfig:
         its map may wall it in, standing there waiting for it, and other AGVs may wait
         for the zone it holds; the refuge's fresh plan takes it out, off their way. None:
         never.
+    rejection_hold_s: an AGV that rejects an order gets no job for this long, doubled with
+        each further rejection in a row (up to 32 times), so that an AGV refusing every
+        order is never sent the same order in a loop; an order it accepts resets it.
     blocked_retry_s: after a ``way_blocked``, no job is assigned to pick up at that
         station for this long (the next AGV sent would find the same way blocked).
     """
@@ -81,6 +84,7 @@ class DispatcherConfig:
     spot_retry_s: float = 600.0
     no_route_after_s: float | None = 45.0
     blocked_retry_s: float = 120.0
+    rejection_hold_s: float = 30.0
     weights: CostWeights = field(default_factory=CostWeights)
 
     def __post_init__(self) -> None:
@@ -94,5 +98,7 @@ class DispatcherConfig:
         if self.no_route_after_s is not None and not self.no_route_after_s > 0:
             raise ValueError(f"no_route_after_s must be > 0 s or None, got "
                              f"{self.no_route_after_s}")
+        if not self.rejection_hold_s >= 0:
+            raise ValueError(f"rejection_hold_s must be >= 0 s, got {self.rejection_hold_s}")
         if not self.blocked_retry_s >= 0:
             raise ValueError(f"blocked_retry_s must be >= 0 s, got {self.blocked_retry_s}")

@@ -83,6 +83,8 @@ class AgvRecord:
     errors: tuple[str, ...] = field(default_factory=tuple)
     no_route_since: float | None = None    # our order's agent has reported no route since
     refuge_sent_at: float = -math.inf      # when we last sent it to a refuge for no route
+    refused_until: float = -math.inf       # rejected our last order: no job for it until
+    rejections: int = 0                    # orders it rejected in a row
 
     @property
     def id(self) -> str:

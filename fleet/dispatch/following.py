@@ -89,6 +89,8 @@ def absorb(fs: FleetState, record: AgvRecord, state: State, at: float) -> None:
             if err.error_type in _REJECTIONS and refs.get("orderId") == record.order_id:
                 order_rejected(fs, record, err.error_description or err.error_type, at)
                 break
+        else:
+            record.rejections = 0           # it runs our order: it takes orders again
 
 
 def resynchronise(fs: FleetState, record: AgvRecord, state: State, at: float) -> None:
@@ -225,8 +227,11 @@ def action_failed(fs: FleetState, record: AgvRecord, job: Job, which: str, at: f
 
 
 def order_rejected(fs: FleetState, record: AgvRecord, why: str, at: float) -> None:
-    """The agent refused our order: its job back to the queue, the AGV idle."""
+    """The agent refused our order: its job back to the queue, the AGV idle and given no
+    job for a while (``rejection_hold_s``, doubled with each rejection in a row)."""
     fs.counters["orders_rejected"] += 1
+    record.refused_until = at + fs.config.rejection_hold_s * 2 ** min(record.rejections, 5)
+    record.rejections += 1
     fs.event(at, "order_rejected", f"{record.id} rejected {record.order_id}: {why}",
              level="warn", agv_id=record.id)
     if record.order_kind is OrderKind.JOB and record.job_id is not None:

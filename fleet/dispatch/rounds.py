@@ -141,7 +141,7 @@ def snapshot(fs: FleetState, record: AgvRecord, now: float) -> AgvSnapshot | Non
     """The AGV as a round sees it, or None if it cannot take a job: idle or parking (free
     now, unless it needs a charge first), or carrying a load and able to reach its drop-off
     with charge to spare (free there after the drop)."""
-    if record.pose is None:
+    if record.pose is None or now < record.refused_until:
         return None
     cap = record.config.payload_kg
     if record.mode in (AgvMode.IDLE, AgvMode.PARKING):

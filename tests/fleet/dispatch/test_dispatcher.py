@@ -325,10 +325,32 @@ def test_a_rejected_order_gives_its_job_back_to_the_queue(tmp_path: Path) -> Non
     assert h.dispatcher.counters["orders_rejected"] == 1
     assert states_of(h.store, job.id)[:3] == [JobState.QUEUED, JobState.ASSIGNED,
                                             JobState.QUEUED]
-    h.run(3.0)                                # a later round gives it out again
-    assert h.job(job.id).attempt == 2 and len(agent.orders) == 2
+    h.run(3.0)                                # not to the AGV that just refused it
+    assert len(agent.orders) == 1
+    h.run(h.dispatcher.config.rejection_hold_s)   # a later round gives it out again
+    jobs_orders = {o.order_id for o in agent.orders if o.order_id.startswith(job.id)}
+    assert h.job(job.id).attempt == 2 and len(jobs_orders) == 2
     _carry(h, agent)
     assert h.job(job.id).state is JobState.DONE
+
+
+def test_an_agv_that_rejects_every_order_is_not_sent_it_in_a_loop(tmp_path: Path) -> None:
+    h = _harness(tmp_path, agvs=1)
+    job = h.submit(transport())
+    agent = h.agents["v1"]
+    hold = h.dispatcher.config.rejection_hold_s
+    rejected: set[str] = set()
+    for _ in range(int(16 * hold)):           # 16 holds of site time, one step a second
+        if agent.order_id and agent.order_id not in rejected:
+            rejected.add(agent.order_id)
+            agent.reject()
+        h.run(1.0)
+    # holds of 1, 2, 4 and 8 times rejection_hold_s (the job's order, then parking orders
+    # as the job waits for another AGV): six orders at most, not one a round
+    orders = {o.order_id for o in agent.orders}
+    assert 3 <= len(orders) <= 6
+    assert h.dispatcher.counters["orders_rejected"] == len(rejected) >= len(orders) - 1
+    assert h.job(job.id).state in (JobState.QUEUED, JobState.ASSIGNED, JobState.TO_PICKUP)
 
 
 def test_a_failed_pick_queues_the_job_again(tmp_path: Path) -> None:
