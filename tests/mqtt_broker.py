@@ -33,6 +33,7 @@ from agvfleet.broker import (
     write_broker_files,
 )
 from agvfleet.launch import Launched, free_port
+from tests.integration.procs import ManagedProcess, ProcessPool
 
 __all__ = ["MqttBroker", "make_test_ca", "require_mosquitto", "use_mosquitto"]
 
@@ -79,14 +80,32 @@ class MqttBroker:
     files: BrokerFiles
     process: Launched
 
+    pool: ProcessPool | None = None
+
     @classmethod
     def start(cls, folder: Path, *, users: Mapping[str, str] | None = None,
-              acl: str | None = None, tls: bool = False) -> MqttBroker:
+              acl: str | None = None, tls: bool = False,
+              pool: ProcessPool | None = None) -> MqttBroker:
+        """Start a broker; with ``pool`` it is one of the pool's processes (stopped after
+        those started later, and its log in the pool's report)."""
         mosquitto = use_mosquitto()
         listener = make_test_ca(folder / "tls") if tls and mosquitto else None
         files = write_broker_files(folder / "broker", port=free_port(), users=users, acl=acl,
                                    tls=listener, prefer_mosquitto=mosquitto)
-        return cls(files, start_broker(files, folder / "broker.log"))
+        broker = cls(files, start_broker(files, folder / "broker.log"), pool)
+        broker._adopt(None)
+        return broker
+
+    def _adopt(self, old: Launched | None) -> None:
+        if self.pool is None:
+            return
+        p = self.process
+        managed = ManagedProcess(p.name, p.argv, p.log_path, p.popen, p.log_file)
+        self.process = managed
+        if old is not None and old in self.pool.processes:
+            self.pool.processes[self.pool.processes.index(old)] = managed
+        else:
+            self.pool.processes.append(managed)
 
     @property
     def secured(self) -> bool:
@@ -105,8 +124,10 @@ class MqttBroker:
 
     def restart(self) -> None:
         """Stop the broker and start it again on the same port with the same files."""
-        self.process.stop()
-        self.process = start_broker(self.files, self.process.log_path)
+        old = self.process
+        old.stop()
+        self.process = start_broker(self.files, old.log_path)
+        self._adopt(old)
 
     def kill(self) -> None:
         self.process.stop(timeout_s=0.0)

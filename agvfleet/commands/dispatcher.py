@@ -4,6 +4,9 @@
     agvfleet dispatcher printing-factory --clock sim --agvs 4 --store /tmp/jobs.db \\
         --connect tcp/127.0.0.1:7448
     agvfleet dispatcher printing-factory --config deploy/dispatcher.json5 --connect tls/...
+    agvfleet dispatcher printing-factory --agvs 4 --mqtt mqtts://dispatcher@broker:8883?ca=ca.crt \
+        --registry mqtt-agvs.yaml           # vendor AGVs over MQTT beside the agents
+    agvfleet dispatcher printing-factory --agvs 4 --vendor 2 --mqtt mqtt://127.0.0.1:1883
 
 It logs ``ready: dispatcher ...`` once it serves and one line per event that matters, and
 stops cleanly on SIGINT or SIGTERM (token withdrawn, store closed). Restarted on the same
@@ -15,6 +18,7 @@ start, naming the holder, or with ``--standby`` waits and takes over when the fi
 from __future__ import annotations
 
 import argparse
+import contextlib
 import logging
 import math
 import threading
@@ -31,13 +35,17 @@ from fleet.dispatch.service import (
     build_dispatcher,
 )
 from fleet.dispatch.store import JobStore, StoreLock
+from fleet.dispatch.vendor.service import vendor_link
 from fleet.errors import StoreError
+from fleet.protocol.errors import ProtocolError
 from fleet.protocol.wire import site_timestamp
 from fleet.runtime.clock import SiteClock
 from fleet.runtime.process import node_session, stop_on_signals
 from fleet.runtime.simwire import SimClock, clock_key
 from fleet.site import AgvConfig, Site, load_site
 from fleet.transport import QueryError, configure_process_logging, query_json
+from fleet.transport.errors import ConnectError, TransportConfigError
+from fleet.transport.mqtt import MqttAgv, VdaAddress, load_registry, parse_broker_url
 
 __all__ = ["register", "run"]
 
@@ -69,6 +77,18 @@ def register(sub: Any) -> None:
     p.add_argument("--standby", action="store_true",
                    help="if another dispatcher holds the store, wait until it stops and take "
                         "over (default: refuse to start)")
+    p.add_argument("--mqtt", metavar="URL", default=None,
+                   help="also serve vendor AGVs over this MQTT broker as their VDA 5050 "
+                        "master control: mqtt://USER:PASSWORD@HOST:PORT or "
+                        "mqtts://USER@HOST:8883?ca=CA.crt&password-file=FILE")
+    p.add_argument("--registry", type=Path, default=None, metavar="FILE",
+                   help="with --mqtt: the vendor AGVs (YAML: serial, manufacturer, interface, "
+                        "user of each; see deploy/mosquitto/mqtt-agvs.example.yaml)")
+    p.add_argument("--vendor", type=int, default=None, metavar="N",
+                   help="with --mqtt and no --registry: the fleet's last N AGVs are vendor "
+                        "AGVs of manufacturer --vendor-manufacturer")
+    p.add_argument("--vendor-manufacturer", default="vendor", metavar="NAME",
+                   help="the manufacturer of the --vendor AGVs' topics (default: vendor)")
     add_connection_arguments(p)
     p.set_defaults(func=run)
 
@@ -82,6 +102,7 @@ def run(args: argparse.Namespace) -> int:
                                               and args.round_period >= 0):
         raise UserError(f"--round-period must be >= 0 s, got {args.round_period}")
     agvs = site.agvs[:args.agvs] if args.agvs is not None else site.agvs
+    args.vendor_agvs = _vendor_agvs(args, agvs)
     store_path = args.store or Path(f"{site.name}.jobs.db")
     lock = StoreLock(store_path, owner=f"dispatcher of {site.name}")
     with stop_on_signals("dispatcher") as stop:
@@ -98,6 +119,35 @@ def run(args: argparse.Namespace) -> int:
             return _serve(args, site, agvs, store_path, stop)
         finally:
             lock.release()
+
+
+def _vendor_agvs(args: argparse.Namespace, agvs: tuple[AgvConfig, ...]) -> tuple[MqttAgv, ...]:
+    """The vendor AGVs of ``--mqtt`` (none without it); UserError for a bad combination."""
+    if args.mqtt is None:
+        if args.registry is not None or args.vendor is not None:
+            raise UserError("--registry and --vendor need --mqtt URL")
+        return ()
+    try:
+        parse_broker_url(args.mqtt)
+        if args.registry is not None:
+            if args.vendor is not None:
+                raise UserError("give --registry or --vendor, not both")
+            listed = load_registry(args.registry)
+        else:
+            n = len(agvs) if args.vendor is None else args.vendor
+            if not 1 <= n <= len(agvs):
+                raise UserError(f"--vendor must be 1..{len(agvs)} (the fleet's AGVs), "
+                                f"got {n}")
+            listed = tuple(MqttAgv(VdaAddress(args.vendor_manufacturer, a.id), a.id)
+                           for a in agvs[len(agvs) - n:])
+    except (TransportConfigError, ProtocolError) as exc:
+        raise UserError(str(exc)) from None
+    fleet = {a.id for a in agvs}
+    for agv in listed:
+        if agv.serial not in fleet:
+            raise UserError(f"vendor AGV {agv.serial!r} is not in the fleet (its AGVs: "
+                            f"{', '.join(a.id for a in agvs)})")
+    return listed
 
 
 def _serve(args: argparse.Namespace, site: Site, agvs: tuple[AgvConfig, ...],
@@ -123,9 +173,16 @@ def _serve(args: argparse.Namespace, site: Site, agvs: tuple[AgvConfig, ...],
                                           start_time=clock.now(), timestamp=site_timestamp)
             service = DispatcherService(session, dispatcher, clock,
                                         config=ServiceConfig(site=site.name))
-            try:
-                service.run(stop)
-            except SiteTakenError as exc:
-                raise UserError(str(exc)) from None
+            with contextlib.ExitStack() as stack:
+                if args.vendor_agvs:
+                    try:
+                        stack.enter_context(vendor_link(service, parse_broker_url(args.mqtt),
+                                                        args.vendor_agvs))
+                    except (ConnectError, TransportConfigError) as exc:
+                        raise UserError(str(exc)) from None
+                try:
+                    service.run(stop)
+                except SiteTakenError as exc:
+                    raise UserError(str(exc)) from None
     log.info("stopped")
     return 0

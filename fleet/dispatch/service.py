@@ -254,6 +254,7 @@ class DispatcherService:
         self._next_tick = 0.0
         self._warned: set[str] = set()
         self.desk = TrafficDesk(dispatcher, site=config.site, name=config.name)
+        self._routes: dict[str, Callable[[Outgoing], None]] = {}
         self.states_ingested = 0
         self.states_dropped = 0
 
@@ -599,6 +600,10 @@ class DispatcherService:
         sent: dict[str, list[Delivery]] = {}
         man = self.config.manufacturer
         for out in outgoing:
+            route = self._routes.get(out.serial)
+            if route is not None:
+                route(out)
+                continue
             key = agv_topic(man, out.serial, out.subtopic)
             self.session.put(key, out.message.to_json(), encoding=JSON,
                              congestion_control=zenoh.CongestionControl.BLOCK)
@@ -621,6 +626,41 @@ class DispatcherService:
             self.session.put(job_key(self.config.site, job.id),
                              JobStatus.from_job(job).to_json(), encoding=JSON,
                              congestion_control=zenoh.CongestionControl.BLOCK)
+
+    # ===================================================== other transports
+    # Another transport (the MQTT link of vendor AGVs, fleet.dispatch.vendor.service) feeds
+    # the same worker: its callbacks post work, which then runs where the Dispatcher lives.
+    def route(self, serial: str, send: Callable[[Outgoing], None]) -> None:
+        """Send the messages for ``serial`` through ``send`` (called on the worker) instead
+        of zenoh."""
+        self._routes[serial] = send
+
+    def post(self, fn: Callable[[], None]) -> None:
+        """Run ``fn`` on the worker, without waiting for it (from any thread)."""
+        self._put("call", (fn, Future()))
+
+    def ingest_state(self, state: State) -> None:
+        """Take in a state heard on another transport (on the worker), as one from zenoh."""
+        self._on_state(state)
+
+    def answer_state(self, state: State) -> None:
+        """Follow a state made in an AGV's name (on the worker: a rejection decided by the
+        transport), bypassing the headerId sequence of the AGV's own states."""
+        self.dispatcher.on_state(state, at=self.clock.now())
+        self._flush()
+
+    def reconnected(self, serial: str) -> None:
+        """An AGV of another transport connected anew: its headerIds may start from 0."""
+        self._new_sequence(serial)
+
+    def lose(self, serial: str, why: str) -> None:
+        """An AGV of another transport is lost (on the worker), as an agent whose token is
+        gone."""
+        log.warning("%s: agent %s lost (%s)", self.name, serial, why)
+        self._new_sequence(serial)
+        self.dispatcher.on_agent_lost(serial, at=self.clock.now())
+        self.desk.forget(serial)
+        self._flush()
 
     # ================================================================== the API
     def _jobs_query(self, key: str, payload: bytes, parameters: Mapping[str, str]) -> bytes:

@@ -1,0 +1,1 @@
+"""A vendor-style VDA 5050 AGV for the tests, sharing no code with agvfleet's agent."""
