@@ -3,6 +3,8 @@
     agvfleet up printing-factory --agvs 3 --duration 300            # lockstep, seed 1
     agvfleet up --agvs 8 --mode realtime --speedup 10 --duration 600 --json
     agvfleet up --agvs 3 --no-coordination                          # the reactive baseline
+    agvfleet up printing-factory --vendor 4 --duration 10m          # vendor AGVs over MQTT
+    agvfleet up printing-factory --vendor 2 --agvs 2 --duration 10m # a mixed fleet
 
 Starts, as separate processes on loopback (a free port unless ``--endpoint`` is given): the
 router, the dispatcher (``--clock sim``, a job store in a temporary folder unless
@@ -11,6 +13,9 @@ stops them all cleanly at the end or on Ctrl-C (world first, router last); and p
 KPIs: a table, or with ``--json`` one object with the fields of ``agvfleet sim --json``
 (plus ``trajectory_digest`` and ``mode``). Every process's log is kept in ``--log-dir``
 (a temporary folder unless given, removed at the end unless something failed).
+
+With ``--vendor N`` the fleet runs over an MQTT broker instead, with N vendor-style AGVs
+beside ``--agvs`` agvfleet agents, in real time (:mod:`agvfleet.vendor_run`).
 """
 
 from __future__ import annotations
@@ -28,9 +33,11 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from agvfleet.cli import UserError
+from agvfleet.commands.durations import duration_arg
 from agvfleet.commands.options import check_agvs, site_argument
 from agvfleet.commands.sim import format_kpis
 from agvfleet.launch import Launched, Launcher, LaunchError, free_endpoint
+from agvfleet.vendor_run import VendorRun, run_vendor_fleet
 from fleet.dispatch.assignment import Policy
 from fleet.protocol import JobStatus, Subtopic, agv_topic_pattern, jobs_status_pattern
 from fleet.runtime.process import node_session, stop_on_signals
@@ -56,9 +63,15 @@ def register(sub: Any) -> None:
                                    "print a live summary, stop them all at the end or on "
                                    "Ctrl-C, and print the KPIs.")
     site_argument(p)
-    p.add_argument("--agvs", type=int, default=3, help="how many AGVs (the site's first N)")
-    p.add_argument("--duration", type=float, default=300.0, metavar="S",
-                   help="site seconds to simulate (default 300)")
+    p.add_argument("--agvs", type=int, default=None,
+                   help="how many agvfleet agents (the site's first N; default 3, or 0 with "
+                        "--vendor)")
+    p.add_argument("--vendor", type=int, default=0, metavar="N",
+                   help="N vendor-style VDA 5050 AGVs over an MQTT broker started on "
+                        "loopback (Mosquitto, or amqtt without it), after the agents; real "
+                        "time")
+    p.add_argument("--duration", type=duration_arg, default=300.0, metavar="TIME",
+                   help="site time to simulate: 600s, 10m, 1h (default 300 s)")
     p.add_argument("--seed", type=int, default=1, help="the world's seed (default 1)")
     p.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
     p.add_argument("--speedup", type=float, default=1.0,
@@ -102,7 +115,14 @@ class _Summary:
 
 
 def _check(args: argparse.Namespace, site: Site) -> None:
-    check_agvs(args.agvs, site)
+    if args.agvs is None:
+        args.agvs = 0 if args.vendor else 3
+    if args.vendor < 0 or args.agvs < 0 or args.vendor + args.agvs > len(site.agvs) or \
+            args.vendor + args.agvs == 0:
+        raise UserError(f"--agvs plus --vendor must be 1..{len(site.agvs)} for site "
+                        f"{site.name!r}, got {args.agvs} + {args.vendor}")
+    if not args.vendor:
+        check_agvs(args.agvs, site)
     for name in ("duration", "speedup"):
         value = getattr(args, name)
         if not (math.isfinite(value) and value > 0):
@@ -125,7 +145,15 @@ def run(args: argparse.Namespace) -> int:
     kpis: dict[str, Any] | None = None
     try:
         with stop_on_signals("up") as stop, Launcher(log_dir) as launcher:
-            kpis = _run_fleet(args, site.name, endpoint, store, report, launcher, stop, err)
+            if args.vendor:
+                kpis = run_vendor_fleet(
+                    VendorRun(site, vendor=args.vendor, agents=args.agvs,
+                              duration_s=args.duration, seed=args.seed),
+                    site_arg=args.site, scratch=scratch, launcher=launcher, stop=stop,
+                    err=err)
+            else:
+                kpis = _run_fleet(args, site.name, endpoint, store, report, launcher, stop,
+                                  err)
             ok = kpis is not None
     except LaunchError as exc:
         raise UserError(f"{exc}\n(logs in {log_dir})") from None

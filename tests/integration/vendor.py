@@ -60,15 +60,16 @@ def start_vendor(procs: ProcessPool, broker: MqttBroker, serial: str, version: s
 def start_vendor_fleet(procs: ProcessPool, endpoint: str, tmp_path: Path, broker: MqttBroker,
                        *, vendor: Mapping[str, str], agents: tuple[str, ...] = (),
                        vendor_args: Mapping[str, tuple[str, ...]] | None = None,
-                       store: Path | None = None) -> VendorFleet:
+                       absent: int = 0, store: Path | None = None) -> VendorFleet:
     """Router, dispatcher with its MQTT link, the vendor AGVs (serial -> version), and
-    agvfleet agents (the fleet's first AGVs; the vendor ones come after them)."""
+    agvfleet agents (the fleet's first AGVs; the vendor ones come after them). ``absent``:
+    vendor AGVs of the fleet after those, not started."""
     procs.start_router(endpoint)
-    n = len(agents) + len(vendor)
+    n = len(agents) + len(vendor) + absent
     store = store or tmp_path / "jobs.db"
     dispatcher = agvfleet(
         procs, "dispatcher", "dispatcher", SITE, "--store", str(store), "--agvs", str(n),
-        "--mqtt", broker.url("dispatcher", "dispatcher-pw"), "--vendor", str(len(vendor)),
+        "--mqtt", broker.url("dispatcher", "dispatcher-pw"), "--vendor", str(len(vendor) + absent),
         "--vendor-manufacturer", MANUFACTURER, "--connect", endpoint,
         ready=r"ready: dispatcher", ready_timeout_s=READY_S)
     fleet = VendorFleet(procs, broker, endpoint, store, dispatcher)
