@@ -18,11 +18,19 @@ router to a queryable that answers at once.
 
     agvfleet bench transport                          # 100 AGVs x 10 Hz, 20 s window
     agvfleet bench transport --agvs 50 --rate 20 --window 10
+    agvfleet bench transport --mqtt --rate 1          # vendor AGVs over an MQTT broker
+
+With ``--mqtt`` the AGVs are vendor AGVs on an MQTT broker started on loopback (Mosquitto,
+or amqtt without it; anonymous: the bench measures throughput, not logins): the load
+(:mod:`agvfleet.bench.mqtt_load`) publishes their states there, the dispatcher takes them in
+through its MQTT link (``--mqtt --vendor N``), and the orders are caught on the broker.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import json
 import os
 import statistics
 import subprocess
@@ -40,12 +48,14 @@ import zenoh
 
 from agvfleet.bench.jsonout import add_json_argument, write_json
 from agvfleet.bench.state_load import bench_serials
-from agvfleet.launch import Launcher, free_endpoint
+from agvfleet.broker import broker_url, start_broker, write_broker_files
+from agvfleet.launch import Launcher, free_endpoint, free_port
 from fleet.protocol import JobSubmit, JobSubmitReply, Order, jobs_submit_key
 from fleet.runtime.process import node_session
 from fleet.runtime.simwire import DispatcherReport, report_key
 from fleet.site import SITES_DIR, load_site
-from fleet.transport import query_json, subscribe_json, undeclare
+from fleet.transport import QueryError, query_json, subscribe_json, undeclare
+from fleet.transport.mqtt import MqttClient, parse_broker_url
 
 __all__ = ["add_arguments", "run"]
 
@@ -64,6 +74,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--warmup", type=float, default=4.0, help="wall seconds before it")
     parser.add_argument("--jobs-every", type=float, default=0.2, metavar="S",
                         help="one job submitted every S wall seconds in the window")
+    parser.add_argument("--mqtt", action="store_true",
+                        help="vendor AGVs over an MQTT broker instead of agents over zenoh")
     add_json_argument(parser)
 
 
@@ -112,6 +124,15 @@ class _Orders:
         with self.lock:
             self.arrived.setdefault(job_id, now)
 
+    def on_mqtt_order(self, topic: str, payload: bytes) -> None:
+        now = time.perf_counter()
+        try:
+            order_id = str(json.loads(payload)["orderId"])
+        except (ValueError, KeyError, TypeError):
+            return
+        with self.lock:
+            self.arrived.setdefault(order_id.rsplit("-", 1)[0], now)
+
 
 def _percentile(values: list[float], q: float) -> float:
     return float(np.percentile(values, q)) if values else float("nan")
@@ -145,18 +166,31 @@ def run(args: argparse.Namespace, out: TextIO = sys.stdout) -> int:
         with Launcher(folder / "logs") as launcher:
             launcher.start("router", ["router", "--listen", endpoint],
                            ready=r"ready: zenoh router")
+            mqtt: list[str] = []
+            broker_at = ""
+            if args.mqtt:
+                files = write_broker_files(folder / "broker", port=free_port(), users=None,
+                                           acl=None)
+                launcher.log_dir.mkdir(parents=True, exist_ok=True)
+                launcher.processes.append(start_broker(files, launcher.log_dir / "broker.log"))
+                broker_at = broker_url(files)
+                mqtt = ["--mqtt", broker_at, "--vendor", str(args.agvs),
+                        "--vendor-manufacturer", "agvfleet"]
             dispatcher = launcher.start(
                 "dispatcher", ["dispatcher", str(site), "--clock", "wall", "--round-period", "0",
-                               "--store", str(folder / "jobs.db"), "--connect", endpoint],
+                               "--store", str(folder / "jobs.db"), "--connect", endpoint,
+                               *mqtt],
                 ready=r"ready: dispatcher", ready_timeout_s=120.0)
             duration = args.warmup + args.window + 5.0
+            source = (["agvfleet.bench.mqtt_load", "--broker", broker_at] if args.mqtt
+                      else ["agvfleet.bench.state_load", "--connect", endpoint])
             load = subprocess.Popen(
-                [sys.executable, "-m", "agvfleet.bench.state_load", "--connect", endpoint,
+                [sys.executable, "-m", *source,
                  "--site", str(site), "--agvs", str(args.agvs), "--rate", str(args.rate),
                  "--duration", str(duration)],
                 stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
             try:
-                figures = _measure(args, endpoint, dispatcher.popen.pid)
+                figures = _measure(args, endpoint, dispatcher.popen.pid, broker_at)
             finally:
                 load.terminate()
                 load.wait(30)
@@ -179,11 +213,20 @@ class _Figures:
     wall_s: float
 
 
-def _measure(args: argparse.Namespace, endpoint: str, pid: int) -> _Figures:
+def _measure(args: argparse.Namespace, endpoint: str, pid: int, broker: str = "") -> _Figures:
     orders = _Orders()
     submitted: dict[str, float] = {}
-    with node_session(connect=[endpoint], config_file=None, name="bench") as session, \
-            subscribe_json(session, "uagv/v2/*/*/order", Order, orders.on_order, name="bench"):
+    with contextlib.ExitStack() as stack:
+        session = stack.enter_context(node_session(connect=[endpoint], config_file=None,
+                                                   name="bench"))
+        if broker:
+            catcher = MqttClient(parse_broker_url(broker), client_id="bench-orders")
+            catcher.subscribe("uagv/v2/+/+/order", orders.on_mqtt_order)
+            catcher.connect(timeout_s=10.0)
+            stack.callback(catcher.close)
+        else:
+            stack.enter_context(subscribe_json(session, "uagv/v2/*/*/order", Order,
+                                               orders.on_order, name="bench"))
         floor = _query_floor(session)
         time.sleep(args.warmup)
         site = "bench-transport"
@@ -197,8 +240,13 @@ def _measure(args: argparse.Namespace, endpoint: str, pid: int) -> _Figures:
                                             "client_id": f"bench-{k}",
                                             "load": {"mass_kg": 300.0}})
             t0 = time.perf_counter()
-            reply = query_json(session, jobs_submit_key(site), JobSubmitReply,
-                               request=job.to_json(), timeout_s=5.0, service="the dispatcher")
+            try:
+                reply = query_json(session, jobs_submit_key(site), JobSubmitReply,
+                                   request=job.to_json(), timeout_s=5.0,
+                                   service="the dispatcher")
+            except QueryError:
+                k += 1                       # an overloaded dispatcher: counted as not sent
+                continue
             if reply.job_id is not None:
                 submitted[reply.job_id] = t0
             k += 1
@@ -228,6 +276,7 @@ def _figures_json(args: argparse.Namespace, f: _Figures) -> dict[str, object]:
     p99 = _percentile(lat, 99)
     return {
         "agvs": args.agvs, "rate_hz": args.rate, "offered_per_s": offered,
+        "transport": "mqtt" if args.mqtt else "zenoh",
         "window_s": f.wall_s, "ingested_per_s": f.ingested_per_s, "dropped": f.dropped,
         "cpu_share": f.cpu_share, "latency_n": len(lat), "submitted": f.submitted,
         "latency_p50_ms": _percentile(lat, 50), "latency_p99_ms": p99,
@@ -246,8 +295,10 @@ def _report(args: argparse.Namespace, f: _Figures, out: TextIO) -> None:
     offered = args.agvs * args.rate
     p50, p99 = _percentile(lat, 50), _percentile(lat, 99)
     f50, f99 = _percentile(floor, 50), _percentile(floor, 99)
+    over = "MQTT (vendor AGVs)" if args.mqtt else "zenoh"
     print(f"bench transport: {args.agvs} AGVs x {args.rate:g} Hz of VDA 5050 states "
-          f"({offered:.0f} per s offered), {f.wall_s:.0f} s window, loopback", file=out)
+          f"({offered:.0f} per s offered) over {over}, {f.wall_s:.0f} s window, loopback",
+          file=out)
     print(f"  states ingested by the dispatcher  {rate:8.0f} per s  "
           f"({rate / offered:.2f}x the offered load; {f.dropped} dropped)", file=out)
     print(f"  dispatcher CPU                     {share:8.2f} core   "

@@ -58,6 +58,7 @@ _RECONNECT_MAX_S = 5.0
 # the MQTT keep-alive, s: a client silent for 1.5 times this is taken as gone and its last
 # will published
 _KEEPALIVE_S = 10
+_WILD = frozenset("+#")
 
 
 class MqttConnectError(ConnectError):
@@ -158,6 +159,7 @@ class MqttClient:
         self._on_connect_hook = on_connect
         self._on_disconnect_hook = on_disconnect
         self._handlers: dict[str, tuple[Handler, int]] = {}
+        self._wild: dict[str, tuple[Handler, int]] = {}
         self._lock = threading.Lock()
         self._connected = threading.Event()
         self._refused: str | None = None
@@ -285,6 +287,8 @@ class MqttClient:
         filter), now and after every reconnection."""
         with self._lock:
             self._handlers[topic] = (handler, qos)
+            if _WILD.intersection(topic):
+                self._wild[topic] = (handler, qos)
         if self._connected.is_set():
             self._client.subscribe(topic, qos=qos)
 
@@ -295,9 +299,15 @@ class MqttClient:
         return bool(info.rc == paho.MQTT_ERR_SUCCESS)
 
     def _on_message(self, client: paho.Client, userdata: Any, message: paho.MQTTMessage) -> None:
+        topic = message.topic
         with self._lock:
-            handlers = [h for f, (h, _) in self._handlers.items()
-                        if paho.topic_matches_sub(f, message.topic)]
+            # a filter without wildcards matches its own topic only: looked up, not matched
+            # (a master control subscribes to a few topics of each of its many AGVs)
+            exact = self._handlers.get(topic)
+            handlers = [exact[0]] if exact is not None and not _WILD.intersection(topic) \
+                else []
+            handlers += [h for f, (h, _) in self._wild.items()
+                         if paho.topic_matches_sub(f, topic)]
         for handler in handlers:
             try:
                 handler(message.topic, bytes(message.payload))
