@@ -87,6 +87,8 @@ class AgvRecord:
     out_of_service: bool = False           # an operator took it out: no jobs, parked
     # the operators' commands, newest last: (site time s, command, by, reason)
     commands: list[tuple[float, str, str, str | None]] = field(default_factory=list)
+    refused_until: float = -math.inf       # rejected our last order: no job for it until
+    rejections: int = 0                    # orders it rejected in a row
 
     @property
     def id(self) -> str:

@@ -141,9 +141,10 @@ def urgency(job: Job) -> tuple[int, float, str]:
 def snapshot(fs: FleetState, record: AgvRecord, now: float) -> AgvSnapshot | None:
     """The AGV as a round sees it, or None if it cannot take a job: idle or parking (free
     now, unless it needs a charge first), or carrying a load and able to reach its drop-off
-    with charge to spare (free there after the drop). A paused AGV, or one out of
-    service, takes none."""
-    if record.pose is None or record.paused or record.out_of_service:
+    with charge to spare (free there after the drop). A paused AGV, one out of service, or
+    one held after rejecting an order takes none."""
+    if (record.pose is None or record.paused or record.out_of_service
+            or now < record.refused_until):
         return None
     cap = record.config.payload_kg
     if record.mode in (AgvMode.IDLE, AgvMode.PARKING):
