@@ -19,7 +19,7 @@ import getpass
 import os
 from typing import Any
 
-from agvfleet.cli import UserError
+from agvfleet.cli import DefaultsHelpFormatter, UserError
 from agvfleet.commands.options import add_connection_arguments
 from fleet.protocol import ApiError, ProtocolError
 from fleet.protocol.agvs_api import (
@@ -76,12 +76,14 @@ def register(sub: Any) -> None:
         add_connection_arguments(q)
         q.set_defaults(func=run)
 
-    common(actions.add_parser("list", help="every AGV: mode, connection, battery, job"))
-    show = actions.add_parser("show", help="one AGV in full")
+    common(actions.add_parser("list", help="every AGV: mode, connection, battery, job",
+                              formatter_class=DefaultsHelpFormatter))
+    show = actions.add_parser("show", help="one AGV in full",
+                              formatter_class=DefaultsHelpFormatter)
     show.add_argument("serial")
     common(show)
     for word in _COMMANDS:
-        c = actions.add_parser(word, help=_HELP[word])
+        c = actions.add_parser(word, help=_HELP[word], formatter_class=DefaultsHelpFormatter)
         c.add_argument("serial")
         c.add_argument("--by", default=_login(),
                        help="who asks, recorded with the command (default: the login name)")

@@ -52,6 +52,10 @@ def _until(check: Callable[[], T | None], what: str, timeout_s: float,
 
 
 @pytest.mark.timeout(900)
+# the event-stream reader is a daemon thread that may still hold its connection when the
+# test ends (the job's state is also read by polling); its socket is then closed by the
+# collector, which is no fault of the API
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")
 def test_a_job_submitted_over_http_reaches_done_on_the_stream(
         fleet_api: ApiServer, procs: ProcessPool) -> None:
     states: list[str] = []

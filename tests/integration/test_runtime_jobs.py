@@ -3,6 +3,8 @@ that say what was wrong, in one line, with exit status 1."""
 
 from __future__ import annotations
 
+import json
+
 import pytest
 
 from agvfleet.cli import main
@@ -33,7 +35,10 @@ def test_the_job_commands_answer_and_refuse_clearly(
     status, out = _job(capsys, endpoint, "status", job_id)
     assert status == 0 and f"{job_id}  QUEUED" in out and "CUT-out -> FOLD-in  400 kg" in out
     status, out = _job(capsys, endpoint, "list", "--state", "QUEUED", "--json")
-    assert status == 0 and f'"id":"{job_id}"' in out and '"total":1' in out
+    assert status == 0
+    listing = json.loads(out)
+    assert [j["id"] for j in listing["jobs"]] == [job_id] and listing["total"] == 1
+    assert listing["jobs"][0]["created_at"].endswith("Z")      # ISO 8601 UTC
     status, out = _job(capsys, endpoint, "cancel", job_id, "--reason", "press down")
     assert status == 0 and f"{job_id}  CANCELLED" in out
 

@@ -67,7 +67,8 @@ def test_traffic_topics_an_agent_shares_only_its_own_and_the_dispatcher_serves_l
     assert _allowed(agent, "egress", "reply") == {"fleet/plant/traffic/agv-1/lease"}
     dispatcher = _rules_of(acl, "dispatchers")
     assert _allowed(dispatcher, "ingress", "declare_queryable") == {
-        "fleet/plant/jobs/**", "fleet/plant/traffic/*/lease", "fleet/plant/dispatcher/report"
+        "fleet/plant/jobs/**", "fleet/plant/agvs/*", "fleet/plant/traffic/*/lease",
+        "fleet/plant/dispatcher/report"
     }
     assert "fleet/plant/traffic/*/waits" in _allowed(dispatcher, "ingress", "declare_subscriber")
     assert _allowed(dispatcher, "ingress", "put") & {"fleet/plant/traffic/*/intent"} == set()
