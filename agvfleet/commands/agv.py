@@ -20,8 +20,9 @@ import os
 from typing import Any
 
 from agvfleet.cli import DefaultsHelpFormatter, UserError
+from agvfleet.commands.dispatcher_query import ask_dispatcher, first_line, raise_refusal
 from agvfleet.commands.options import add_connection_arguments
-from fleet.protocol import ApiError, ProtocolError
+from fleet.protocol import ProtocolError
 from fleet.protocol.agvs_api import (
     AgvCommand,
     AgvCommandKind,
@@ -31,13 +32,8 @@ from fleet.protocol.agvs_api import (
     AgvStatusReply,
 )
 from fleet.protocol.topics import agvs_command_key, agvs_list_key, agvs_status_key
-from fleet.runtime.process import node_session
-from fleet.transport import QueryError, query_json
 
 __all__ = ["register", "run"]
-
-# Bound of one query, s.
-_TIMEOUT_S = 5.0
 
 # action word -> the command it sends
 _COMMANDS = {
@@ -102,19 +98,7 @@ def _request(args: argparse.Namespace) -> tuple[str, bytes | None, type[Any]]:
                              reason=args.reason)
         return agvs_command_key(site), command.to_json(), AgvCommandReply
     except (ValueError, ProtocolError) as exc:
-        raise UserError(_first_line(exc)) from None
-
-
-def _first_line(exc: Exception) -> str:
-    errors = getattr(exc, "errors", None)
-    if callable(errors):
-        try:
-            first = errors(include_url=False)[0]
-            where = ".".join(str(p) for p in first["loc"]) or "request"
-            return f"{where}: {first['msg']}"
-        except (TypeError, IndexError, KeyError):
-            pass
-    return str(exc).splitlines()[0]
+        raise UserError(first_line(exc)) from None
 
 
 def _describe(agv: AgvStatus) -> str:
@@ -130,19 +114,10 @@ def _describe(agv: AgvStatus) -> str:
 def run(args: argparse.Namespace) -> int:
     """One query; prints the result, exit status 1 on a refusal or no answer."""
     selector, payload, model = _request(args)
-    with node_session(connect=args.connect, config_file=args.config, name="agv",
-                      allow_remote=args.allow_remote) as session:
-        try:
-            reply = query_json(session, selector, model, request=payload, timeout_s=_TIMEOUT_S,
-                               service="the dispatcher")
-        except QueryError as exc:
-            raise UserError(str(exc)) from None
+    reply = ask_dispatcher(args, selector, payload, model, name="agv")
     if args.json:
         print(reply.to_json().decode())
-    error: ApiError | None = reply.error
-    if error is not None:
-        field = f" [{error.field}]" if error.field else ""
-        raise UserError(f"refused ({error.code.value}){field}: {error.message}")
+    raise_refusal(reply.error)
     if args.json:
         return 0
     if isinstance(reply, AgvListReply):

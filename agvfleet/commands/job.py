@@ -30,12 +30,12 @@ from datetime import datetime
 from typing import Any
 
 from agvfleet.cli import DefaultsHelpFormatter, UserError
+from agvfleet.commands.dispatcher_query import ask_dispatcher, first_line, raise_refusal
 from agvfleet.commands.options import add_connection_arguments, site_name
 from fleet.jobs import DEFAULT_PRIORITY, PRIORITY_MAX, JobState
 from fleet.kinds import JobKind
 from fleet.protocol import (
     SITE_EPOCH,
-    ApiError,
     JobCancel,
     JobCancelReply,
     JobList,
@@ -55,13 +55,9 @@ from fleet.protocol import (
     jobs_submit_key,
     site_timestamp,
 )
-from fleet.runtime.process import node_session
-from fleet.transport import QueryError, query_json
 
 __all__ = ["iso_time", "register", "run"]
 
-# Bound of one query, s.
-_TIMEOUT_S = 5.0
 # Bound on reaching the router, s: a person waits at the terminal.
 _CONNECT_S = 2.0
 
@@ -206,24 +202,12 @@ def _request(args: argparse.Namespace) -> tuple[str, bytes | None, type[Any]]:
                           limit=args.limit)
         return jobs_list_key(site), listing.to_json(), JobListReply
     except (ValueError, ProtocolError) as exc:
-        raise UserError(_first_line(exc)) from None
+        raise UserError(first_line(exc)) from None
 
 
 def _site(args: argparse.Namespace) -> str:
     """The name of the site the SITE argument (else ``--site``) gives."""
     return site_name(args.site_arg if args.site_arg is not None else args.site)
-
-
-def _first_line(exc: Exception) -> str:
-    errors = getattr(exc, "errors", None)
-    if callable(errors):
-        try:
-            first = errors(include_url=False)[0]
-            where = ".".join(str(p) for p in first["loc"]) or "request"
-            return f"{where}: {first['msg']}"
-        except (TypeError, IndexError, KeyError):
-            pass
-    return str(exc).splitlines()[0]
 
 
 def _describe(job: JobStatus) -> str:
@@ -239,19 +223,11 @@ def _describe(job: JobStatus) -> str:
 def run(args: argparse.Namespace) -> int:
     """One query; prints the result, exit status 1 on a refusal or no answer."""
     selector, payload, model = _request(args)
-    with node_session(connect=args.connect, config_file=args.config, name="job",
-                      allow_remote=args.allow_remote, connect_timeout_s=_CONNECT_S) as session:
-        try:
-            reply = query_json(session, selector, model, request=payload, timeout_s=_TIMEOUT_S,
-                               service="the dispatcher")
-        except QueryError as exc:
-            raise UserError(str(exc)) from None
+    reply = ask_dispatcher(args, selector, payload, model, name="job",
+                           connect_timeout_s=_CONNECT_S)
     if args.json:
         print(_iso_reply(reply))
-    error: ApiError | None = reply.error
-    if error is not None:
-        field = f" [{error.field}]" if error.field else ""
-        raise UserError(f"refused ({error.code.value}){field}: {error.message}")
+    raise_refusal(reply.error)
     if args.json:
         return 0
     if isinstance(reply, JobSubmitReply):
