@@ -9,7 +9,6 @@ watchdog, the refuges.
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -46,15 +45,6 @@ def _carry(h: Harness, agent: ScriptedAgent) -> None:
     h.step()                # dropping
     agent.finish()
     h.step()                # dropped: done
-
-
-@pytest.fixture
-def h(tmp_path: Path) -> Iterator[Harness]:
-    """The yard's two AGVs, each having reported once."""
-    harness = Harness(yard(), tmp_path / "jobs.db")
-    harness.step()
-    yield harness
-    harness.close()
 
 
 def _harness(tmp_path: Path, site: Site | None = None, **kw: Any) -> Harness:

@@ -3,7 +3,6 @@ out of service and back, charge now, the AGV status, and refusals that change no
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -16,14 +15,6 @@ from fleet.protocol.topics import Subtopic
 from fleet.protocol.vda5050 import InstantActions
 from tests.fleet.dispatch.harness import Harness
 from tests.fleet.dispatch.yard import transport, yard
-
-
-@pytest.fixture
-def h(tmp_path: Path) -> Iterator[Harness]:
-    harness = Harness(yard(), tmp_path / "jobs.db")
-    harness.step()                      # every AGV reported once: idle, pose known
-    yield harness
-    harness.close()
 
 
 def _instant_types(h: Harness, serial: str) -> list[str]:

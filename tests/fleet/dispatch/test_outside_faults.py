@@ -5,7 +5,6 @@ order of an agent's states, the store's lock, and what the job API takes and tel
 from __future__ import annotations
 
 import os
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -24,16 +23,7 @@ from fleet.errors import (
 from fleet.jobs import JobSpec, JobState, Load
 from fleet.protocol.jobs_api import ApiErrorCode, api_error, unprintable
 from tests.fleet.dispatch.harness import Harness, ScriptedAgent
-from tests.fleet.dispatch.yard import states_of, transport, yard
-
-
-@pytest.fixture
-def h(tmp_path: Path) -> Iterator[Harness]:
-    """The yard's two AGVs, each having reported once."""
-    harness = Harness(yard(), tmp_path / "jobs.db")
-    harness.step()
-    yield harness
-    harness.close()
+from tests.fleet.dispatch.yard import states_of, transport
 
 
 def _cancels(agent: ScriptedAgent) -> int:

@@ -4,7 +4,6 @@ the operator's decision (delivered, returned, lost) is stored with who took it."
 from __future__ import annotations
 
 import sqlite3
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -13,16 +12,7 @@ from fleet.dispatch.store import SCHEMA_VERSION, JobStore
 from fleet.errors import JobRejected, RejectCode, UnknownJobError
 from fleet.jobs import JobState
 from tests.fleet.dispatch.harness import Harness, ScriptedAgent
-from tests.fleet.dispatch.yard import states_of, transport, yard
-
-
-@pytest.fixture
-def h(tmp_path: Path) -> Iterator[Harness]:
-    """The yard's two AGVs, each having reported once."""
-    harness = Harness(yard(), tmp_path / "jobs.db")
-    harness.step()
-    yield harness
-    harness.close()
+from tests.fleet.dispatch.yard import states_of, transport
 
 
 def _restarted_in_recovery(h: Harness) -> tuple[str, ScriptedAgent]:
