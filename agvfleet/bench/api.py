@@ -85,6 +85,7 @@ class _Figures:
     round_with_sse_ms: float
     sse_connected: int
     sse_events: int
+    agvs_listed: int
 
 
 def run(args: argparse.Namespace, out: TextIO = sys.stdout) -> int:
@@ -101,8 +102,9 @@ def run(args: argparse.Namespace, out: TextIO = sys.stdout) -> int:
             launcher.start("router", ["router", "--listen", endpoint],
                            ready=r"ready: zenoh router")
             launcher.start("dispatcher", ["dispatcher", str(site), "--clock", "wall",
-                                          "--round-period", "0", "--store",
-                                          str(folder / "jobs.db"), "--connect", endpoint],
+                                          "--round-period", "0", "--agvs", str(args.agvs),
+                                          "--store", str(folder / "jobs.db"),
+                                          "--connect", endpoint],
                            ready=r"ready: dispatcher", ready_timeout_s=120.0)
             load = subprocess.Popen(
                 [sys.executable, "-m", "agvfleet.bench.state_load", "--connect", endpoint,
@@ -234,6 +236,8 @@ def _measure(args: argparse.Namespace, endpoint: str, base_url: str) -> _Figures
         time.sleep(0.5)        # the last orders on their way
         job_id = next(iter(submitted), "job-000001")
         agv_list, agv_refused = _timed(http, "/api/v1/agvs", args.gets)
+        listed = http.get("/api/v1/agvs")
+        agvs_listed = len(listed.json()) if listed.status_code == 200 else 0
         job, job_refused = _timed(http, f"/api/v1/jobs/{job_id}", args.gets)
         # the same work in both windows: a job every 0.5 s, over HTTP
         with _Feeder(base_url, first=args.jobs):
@@ -248,7 +252,8 @@ def _measure(args: argparse.Namespace, endpoint: str, base_url: str) -> _Figures
     return _Figures(agv_list_ms=agv_list, job_ms=job, refused={**agv_refused, **{
                         f"job {k}": v for k, v in job_refused.items()}}, submit_ms=latencies,
                     submitted=len(submitted), round_alone_ms=round_alone,
-                    round_with_sse_ms=round_with, sse_connected=connected, sse_events=events)
+                    round_with_sse_ms=round_with, sse_connected=connected, sse_events=events,
+                    agvs_listed=agvs_listed)
 
 
 def _met(ok: bool) -> str:
@@ -270,6 +275,7 @@ def _figures_json(f: _Figures) -> dict[str, object]:
         "submit_order_p50_ms": _percentile(f.submit_ms, 50), "submit_order_p99_ms": sub99,
         "round_alone_ms": f.round_alone_ms, "round_with_sse_ms": f.round_with_sse_ms,
         "round_rise": _rise(f), "sse_connected": f.sse_connected, "sse_events": f.sse_events,
+        "agvs_listed": f.agvs_listed,
         "goals": {"get_p99_ms": GET_P99_GOAL_MS, "submit_p99_ms": SUBMIT_P99_GOAL_MS,
                   "round_rise": ROUND_RISE_GOAL,
                   "get_met": max(agv99, job99) < GET_P99_GOAL_MS,
@@ -282,7 +288,8 @@ def _report(args: argparse.Namespace, f: _Figures, out: TextIO) -> None:
     agv50, agv99 = _percentile(f.agv_list_ms, 50), _percentile(f.agv_list_ms, 99)
     job50, job99 = _percentile(f.job_ms, 50), _percentile(f.job_ms, 99)
     sub50, sub99 = _percentile(f.submit_ms, 50), _percentile(f.submit_ms, 99)
-    print(f"bench api: {args.agvs} AGVs x {args.rate:g} Hz reporting, loopback", file=out)
+    print(f"bench api: {args.agvs} AGVs x {args.rate:g} Hz reporting, loopback "
+          f"({f.agvs_listed} of them in the API's AGV list)", file=out)
     print(f"  GET /api/v1/agvs      (n={len(f.agv_list_ms)})  p50 {agv50:6.2f} ms  "
           f"p99 {agv99:6.2f} ms   goal p99 < {GET_P99_GOAL_MS:g} ms: "
           f"{_met(agv99 < GET_P99_GOAL_MS)}", file=out)

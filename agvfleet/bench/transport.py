@@ -181,6 +181,7 @@ def run(args: argparse.Namespace, out: TextIO = sys.stdout) -> int:
                         "--vendor-manufacturer", "agvfleet"]
             dispatcher = launcher.start(
                 "dispatcher", ["dispatcher", str(site), "--clock", "wall", "--round-period", "0",
+                               "--agvs", str(args.agvs),
                                "--store", str(folder / "jobs.db"), "--connect", endpoint,
                                *mqtt],
                 ready=r"ready: dispatcher", ready_timeout_s=120.0)
