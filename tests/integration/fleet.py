@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import threading
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
@@ -58,12 +58,19 @@ class Fleet:
     agents: dict[str, ManagedProcess]
     world: ManagedProcess | None = None
     extra: list[ManagedProcess] = field(default_factory=list)
+    # where a process connects when not to the router itself (a proxy), by process name
+    connect: Mapping[str, str] = field(default_factory=dict)
+
+    def endpoint_of(self, name: str) -> str:
+        """The endpoint process ``name`` ("dispatcher", "world", an agent's serial) uses."""
+        return self.connect.get(name, self.endpoint)
 
     def start_dispatcher(self) -> ManagedProcess:
         """(Re)start the dispatcher on the fleet's store, once it is ready."""
         self.dispatcher = agvfleet(
             self.procs, "dispatcher", "dispatcher", SITE, "--clock", "sim", "--store",
-            str(self.store), "--agvs", str(self.agvs), "--connect", self.endpoint,
+            str(self.store), "--agvs", str(self.agvs), "--connect",
+            self.endpoint_of("dispatcher"),
             ready=r"ready: dispatcher", ready_timeout_s=READY_S)
         return self.dispatcher
 
@@ -71,24 +78,31 @@ class Fleet:
 def start_fleet(procs: ProcessPool, endpoint: str, tmp_path: Path, *,
                 agents: tuple[str, ...] = ("agv01", "agv02"), mode: str = "realtime",
                 speedup: float = 10.0, releases: bool = False, duration: float = 3600.0,
-                seed: int = 1, world: bool = True) -> Fleet:
-    """Router, dispatcher (sim clock), agents and world, each once ready."""
+                seed: int = 1, world: bool = True,
+                connect: Mapping[str, str] | None = None,
+                report: Path | None = None) -> Fleet:
+    """Router, dispatcher (sim clock), agents and world, each once ready; ``connect`` names
+    the processes that reach the router another way (through a proxy) and that way; the
+    world writes its KPIs to ``report`` as it stops."""
     procs.start_router(endpoint)
     fleet = Fleet(procs, endpoint, tmp_path / "jobs.db", len(agents),
                   dispatcher=None,  # type: ignore[arg-type]
-                  agents={})
+                  agents={}, connect=dict(connect or {}))
     fleet.start_dispatcher()
     started = {s: agvfleet(procs, f"agent-{s}", "agent", "--serial", s, "--site", SITE,
-                           "--agvs", str(len(agents)), "--connect", endpoint) for s in agents}
+                           "--agvs", str(len(agents)), "--connect", fleet.endpoint_of(s))
+               for s in agents}
     for process in started.values():
         process.wait_for_log(r"ready: agent", timeout_s=READY_S)
     fleet.agents = started
     if world:
         args = ["world", SITE, "--agvs", str(len(agents)), "--seed", str(seed), "--mode",
                 mode, "--speedup", str(speedup), "--duration", str(duration),
-                "--connect", endpoint]
+                "--connect", fleet.endpoint_of("world")]
         if not releases:
             args.append("--no-releases")
+        if report is not None:
+            args += ["--report", str(report)]
         fleet.world = agvfleet(procs, "world", *args, ready=r"ready: world")
     return fleet
 
