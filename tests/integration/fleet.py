@@ -60,6 +60,7 @@ class Fleet:
     extra: list[ManagedProcess] = field(default_factory=list)
     # where a process connects when not to the router itself (a proxy), by process name
     connect: Mapping[str, str] = field(default_factory=dict)
+    site: str = SITE   # a bundled site's name or a site file
 
     def endpoint_of(self, name: str) -> str:
         """The endpoint process ``name`` ("dispatcher", "world", an agent's serial) uses."""
@@ -68,7 +69,7 @@ class Fleet:
     def start_dispatcher(self) -> ManagedProcess:
         """(Re)start the dispatcher on the fleet's store, once it is ready."""
         self.dispatcher = agvfleet(
-            self.procs, "dispatcher", "dispatcher", SITE, "--clock", "sim", "--store",
+            self.procs, "dispatcher", "dispatcher", self.site, "--clock", "sim", "--store",
             str(self.store), "--agvs", str(self.agvs), "--connect",
             self.endpoint_of("dispatcher"),
             ready=r"ready: dispatcher", ready_timeout_s=READY_S)
@@ -80,23 +81,23 @@ def start_fleet(procs: ProcessPool, endpoint: str, tmp_path: Path, *,
                 speedup: float = 10.0, releases: bool = False, duration: float = 3600.0,
                 seed: int = 1, world: bool = True,
                 connect: Mapping[str, str] | None = None,
-                report: Path | None = None) -> Fleet:
+                report: Path | None = None, site: str = SITE) -> Fleet:
     """Router, dispatcher (sim clock), agents and world, each once ready; ``connect`` names
     the processes that reach the router another way (through a proxy) and that way; the
     world writes its KPIs to ``report`` as it stops."""
     procs.start_router(endpoint)
     fleet = Fleet(procs, endpoint, tmp_path / "jobs.db", len(agents),
                   dispatcher=None,  # type: ignore[arg-type]
-                  agents={}, connect=dict(connect or {}))
+                  agents={}, connect=dict(connect or {}), site=site)
     fleet.start_dispatcher()
-    started = {s: agvfleet(procs, f"agent-{s}", "agent", "--serial", s, "--site", SITE,
+    started = {s: agvfleet(procs, f"agent-{s}", "agent", "--serial", s, "--site", site,
                            "--agvs", str(len(agents)), "--connect", fleet.endpoint_of(s))
                for s in agents}
     for process in started.values():
         process.wait_for_log(r"ready: agent", timeout_s=READY_S)
     fleet.agents = started
     if world:
-        args = ["world", SITE, "--agvs", str(len(agents)), "--seed", str(seed), "--mode",
+        args = ["world", site, "--agvs", str(len(agents)), "--seed", str(seed), "--mode",
                 mode, "--speedup", str(speedup), "--duration", str(duration),
                 "--connect", fleet.endpoint_of("world")]
         if not releases:

@@ -42,10 +42,10 @@ _STOPPING_M = 1.0
 class Poses:
     """The simulated vehicle's poses (x, y in m) by wall time, from the world's observations."""
 
-    def __init__(self, session: zenoh.Session, serial: str) -> None:
+    def __init__(self, session: zenoh.Session, serial: str, *, site: str = SITE) -> None:
         self._lock = threading.Lock()
         self.seen: list[tuple[float, float, float]] = []
-        self._sub = subscribe_json(session, obs_key(SITE, serial), SimObservation,
+        self._sub = subscribe_json(session, obs_key(site, serial), SimObservation,
                                    self._on_obs, name="test")
 
     def _on_obs(self, key: str, obs: SimObservation) -> None:
@@ -58,6 +58,11 @@ class Poses:
             points = [(x, y) for t, x, y in self.seen if start <= t <= end]
         return sum(((x1 - x0) ** 2 + (y1 - y0) ** 2) ** 0.5
                    for (x0, y0), (x1, y1) in itertools.pairwise(points))
+
+    def max_x(self, start: float, end: float) -> float:
+        """The easternmost x (m) between wall times ``start`` and ``end`` (monotonic s)."""
+        with self._lock:
+            return max((x for t, x, _ in self.seen if start <= t <= end), default=-1.0)
 
     def close(self) -> None:
         self._sub.undeclare()
@@ -224,3 +229,34 @@ def test_200_ms_between_the_dispatcher_and_the_fleet_is_slow_not_lost(
     assert _agv_contacts(fleet, tmp_path) == 0
     assert picks == {first: 1, second: 1}
     assert "lost" not in log and "RECOVERY" not in log, log
+
+
+_LONG_LANE = Path(__file__).parent / "data" / "long-lane.yaml"
+_LANE_WEST_M = 40.0     # where the long-lane site's one-lane aisle begins, x in m
+
+
+def test_without_its_dispatcher_an_agent_enters_no_zone_it_holds_no_lease_for(
+    procs: ProcessPool, endpoint: str, tmp_path: Path, proxies: dict[str, TcpProxy],
+) -> None:
+    fleet = start_fleet(procs, endpoint, tmp_path, agents=("a",), speedup=5.0,
+                        connect={"dispatcher": proxies["dispatcher"].endpoint},
+                        report=tmp_path / "kpis.json", site=str(_LONG_LANE))
+    site = "long-lane"
+    with client(endpoint) as session, JobWatch(session, site=site) as jobs:
+        job = submit(session, "W", "E", site=site)
+        jobs.wait(job, {"TO_PICKUP"}, timeout_s=DRIVE_S, procs=procs)
+        poses = Poses(session, "a", site=site)
+        # the order is on board, the aisle's lease not asked for yet (it is 37 m away)
+        proxies["dispatcher"].cut()
+        cut_at = time.monotonic()
+        time.sleep(20.0)        # 100 site s: time enough to reach the aisle and wait there
+        held_at = time.monotonic()
+        proxies["dispatcher"].heal()
+        done = jobs.wait(job, {"DONE"}, timeout_s=3 * DRIVE_S, procs=procs)
+        poses.close()
+    east, radius = poses.max_x(cut_at, held_at), 0.5
+    # it drove its order towards the aisle and stopped before it, not in it
+    assert 20.0 < east < _LANE_WEST_M - radius, east
+    assert poses.max_x(held_at, time.monotonic()) > _LANE_WEST_M
+    assert done.state.value == "DONE"
+    assert _agv_contacts(fleet, tmp_path) == 0
