@@ -33,10 +33,11 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from agvfleet.cli import UserError
-from agvfleet.commands.durations import duration_arg, format_duration
+from agvfleet.commands.durations import duration_arg, duration_or_zero_arg, format_duration
 from agvfleet.commands.options import fleet_size, site_argument
 from agvfleet.commands.sim import format_kpis
 from agvfleet.launch import Launched, Launcher, LaunchError, free_endpoint
+from agvfleet.netfault import TcpProxy, router_address
 from agvfleet.vendor_run import VendorRun, run_vendor_fleet
 from fleet.dispatch.assignment import Policy
 from fleet.protocol import JobStatus, Subtopic, agv_topic_pattern, jobs_status_pattern
@@ -84,6 +85,12 @@ def register(sub: Any) -> None:
                    help="no traffic coordination: the purely reactive fleet (the baseline)")
     p.add_argument("--endpoint", default=None,
                    help="the router's endpoint (default: a free loopback port)")
+    p.add_argument("--dispatcher-latency", type=duration_or_zero_arg, default=0.0,
+                   metavar="TIME",
+                   help="a drill: the dispatcher reaches the router through a loopback proxy "
+                        "that delays every message this long each way (e.g. 100ms); every "
+                        "message between master and agents crosses it; 0: none. In lockstep "
+                        "each tick waits for it: use with --mode realtime")
     p.add_argument("--store", type=Path, default=None,
                    help="the dispatcher's job store (default: one in a temporary folder)")
     p.add_argument("--log-dir", type=Path, default=None,
@@ -133,6 +140,13 @@ def _check(args: argparse.Namespace, site: Site) -> None:
         raise UserError(f"--speedup must be a positive number, got {args.speedup}")
     if args.endpoint is not None:
         check_endpoints([args.endpoint], allow_remote=False, what="--endpoint")
+    if args.dispatcher_latency and args.vendor:
+        raise UserError("--dispatcher-latency is for agvfleet agents over zenoh, not --vendor")
+    if args.dispatcher_latency and args.endpoint is not None:
+        try:
+            router_address(args.endpoint)
+        except ValueError as exc:
+            raise UserError(f"--dispatcher-latency: {exc}") from None
 
 
 def run(args: argparse.Namespace) -> int:
@@ -177,6 +191,18 @@ def run(args: argparse.Namespace) -> int:
 
 def _run_fleet(args: argparse.Namespace, site: str, endpoint: str, store: Path, report: Path,
                launcher: Launcher, stop: threading.Event, err: TextIO) -> dict[str, Any] | None:
+    if not args.dispatcher_latency:
+        return _start_fleet(args, site, endpoint, endpoint, store, report, launcher, stop, err)
+    with TcpProxy(router_address(endpoint), latency_s=args.dispatcher_latency) as proxy:
+        print(f"[up] the dispatcher connects through {proxy.endpoint}, "
+              f"{format_duration(args.dispatcher_latency)} each way", file=err)
+        return _start_fleet(args, site, endpoint, proxy.endpoint, store, report, launcher,
+                            stop, err)
+
+
+def _start_fleet(args: argparse.Namespace, site: str, endpoint: str, dispatcher_endpoint: str,
+                 store: Path, report: Path, launcher: Launcher, stop: threading.Event,
+                 err: TextIO) -> dict[str, Any] | None:
     connect = ["--connect", endpoint]
     print(f"[up] router on {endpoint}; logs in {launcher.log_dir}", file=err)
     launcher.start("router", ["router", "--listen", endpoint], ready=r"ready: zenoh router",
@@ -184,7 +210,8 @@ def _run_fleet(args: argparse.Namespace, site: str, endpoint: str, store: Path, 
     fleet = ["--agvs", str(args.agvs), *(["--no-coordination"] if args.no_coordination
                                           else [])]
     launcher.start("dispatcher", ["dispatcher", args.site, "--clock", "sim", "--store",
-                                  str(store), "--policy", args.policy, *fleet, *connect],
+                                  str(store), "--policy", args.policy, *fleet,
+                                  "--connect", dispatcher_endpoint],
                    ready=r"ready: dispatcher", ready_timeout_s=_READY_S)
     serials = [a.id for a in load_site(args.site).agvs[:args.agvs]]
     agents = [launcher.start(f"agent-{s}", ["agent", "--serial", s, "--site", args.site,

@@ -174,6 +174,11 @@ def test_a_closed_pipe_ends_quietly() -> None:
     (["sim", "--hours", "1"], "agvfleet sim: --hours is gone: write --duration"),
     (["up", "--duration", "-5"], "agvfleet up: argument --duration: duration '-5' must be a "
                                  "positive time"),
+    (["up", "--vendor", "1", "--dispatcher-latency", "100ms"],
+     "agvfleet up: --dispatcher-latency is for agvfleet agents over zenoh, not --vendor"),
+    (["up", "--dispatcher-latency", "100ms", "--endpoint", "tcp/[::1]:7447"],
+     "agvfleet up: --dispatcher-latency: a network fault proxy needs a loopback TCP endpoint "
+     "(tcp/127.0.0.1:PORT), got 'tcp/[::1]:7447'"),
     (["campaign", "--minutes", "5"], "agvfleet: unrecognized arguments: --minutes"),
     (["job", "list", "--limit", "x"], "agvfleet job list: argument --limit: invalid int"),
     (["job", "submit", "--pickup", "RS3", "--dropoff", "CUT-in", "--priority", "11"],

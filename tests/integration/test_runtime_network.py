@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import itertools
 import json
-import re
 import signal
 import threading
 import time
@@ -27,11 +26,11 @@ from typing import Any
 import pytest
 import zenoh
 
+from agvfleet.netfault import TcpProxy, router_address
 from fleet.runtime.simwire import SimObservation, obs_key
 from fleet.transport import subscribe_json
 from tests.integration.fleet import SITE, Fleet, JobWatch, client, start_fleet, submit
 from tests.integration.procs import ProcessPool
-from tests.integration.tcp_proxy import TcpProxy
 from tests.integration.test_runtime_outside_faults import DRIVE_S, LOSS_BOUND_S, States
 
 _AGENTS = ("agv01", "agv02")
@@ -68,16 +67,10 @@ class Poses:
         self._sub.undeclare()
 
 
-def _router_address(endpoint: str) -> tuple[str, int]:
-    match = re.fullmatch(r"tcp/([\d.]+):(\d+)", endpoint)
-    assert match is not None, endpoint
-    return match.group(1), int(match.group(2))
-
-
 @pytest.fixture
 def proxies(endpoint: str) -> Iterator[dict[str, TcpProxy]]:
     """One proxy to the test's router for each agent, the dispatcher and the world."""
-    made = {name: TcpProxy(_router_address(endpoint))
+    made = {name: TcpProxy(router_address(endpoint))
             for name in (*_AGENTS, "dispatcher", "world")}
     try:
         yield made

@@ -1,8 +1,10 @@
 """A loopback TCP proxy that makes network faults between real processes: cuts and latency.
 
-This kernel has no netem, and network namespaces need privileges the tests may lack; a
-process that connects to its router through a :class:`TcpProxy` instead of directly sees
-the same faults a Wi-Fi dropout or a slow link would give it:
+Used by ``agvfleet up --dispatcher-latency`` (a slow link between the dispatcher and the
+fleet, for a drill) and by the network fault tests. This kernel has no netem, and network
+namespaces need privileges a user may lack; a process that connects to its router through
+a :class:`TcpProxy` instead of directly sees the same faults a Wi-Fi dropout or a slow link
+would give it:
 
     with TcpProxy(target=("127.0.0.1", router_port)) as proxy:
         start an agent with --connect proxy.endpoint
@@ -21,12 +23,13 @@ from __future__ import annotations
 import contextlib
 import heapq
 import itertools
+import re
 import socket
 import threading
 import time
 from types import TracebackType
 
-__all__ = ["TcpProxy"]
+__all__ = ["TcpProxy", "router_address"]
 
 _CHUNK = 65536
 # How often a blocked thread looks whether the proxy is closing or cut, s.
@@ -82,6 +85,16 @@ class _Pipe:
                 break
         _close(self.dst)
         _close(self.src)
+
+
+def router_address(endpoint: str) -> tuple[str, int]:
+    """(host, port) of a loopback TCP zenoh endpoint ``tcp/127.0.0.1:PORT``; ValueError for
+    any other kind."""
+    match = re.fullmatch(r"tcp/(127(?:\.\d{1,3}){3}):(\d{1,5})", endpoint)
+    if match is None:
+        raise ValueError(f"a network fault proxy needs a loopback TCP endpoint "
+                         f"(tcp/127.0.0.1:PORT), got {endpoint!r}")
+    return match.group(1), int(match.group(2))
 
 
 def _close(sock: socket.socket) -> None:
