@@ -203,6 +203,12 @@ class Dispatcher:
             care_for_idle(self._fleet, record, at)
         return agv_status(self._fleet, record)
 
+    def limit_instant_actions(self, serial: str, refusal: Callable[[str], str | None]) -> None:
+        """Ask ``refusal(action_type)`` before an operator's command sends ``serial`` an
+        instant action (a vendor AGV does only what its factsheet lists): a reason refuses
+        the command (AgvCommandRejected), None lets it through."""
+        self._fleet.instant_limits[serial] = refusal
+
     def take_outgoing(self) -> list[Outgoing]:
         """The messages to send, oldest first; the outbox is emptied."""
         fs = self._fleet

@@ -84,6 +84,8 @@ class FleetState:
                             idle_since=start_time, progress_at=start_time)
             for a in fleet}
         self.traffic = FleetTraffic(site.spec.zones)
+        # per AGV of another transport: why it cannot do an instant action (None: it can)
+        self.instant_limits: dict[str, Callable[[str], str | None]] = {}
         self.outbox: list[Outgoing] = []
         self.events: list[FleetEvent] = []
         self.round_needed = True        # something changed since the last round

@@ -1,7 +1,8 @@
 """The operators' commands for one AGV, and what the dispatcher tells them of each AGV.
 
 - pause / resume: the VDA 5050 instant actions ``startPause`` / ``stopPause`` (§6.8.1);
-  a paused AGV keeps its order but is given no new job and sent nowhere;
+  a paused AGV keeps its order but is given no new job and sent nowhere; refused for an
+  AGV that cannot do them (a vendor AGV whose factsheet does not list them);
 - out of service: it is given no job (a pending one goes back to the queue), and once its
   running order ends it is sent to the nearest free parking spot
   (:func:`fleet.dispatch.chores.care_for_idle`); back in service, rounds may use it again;
@@ -45,12 +46,14 @@ def carry_out(fs: FleetState, serial: str, command: AgvCommandKind, *, by: str,
         raise AgvCommandRejected("unknown_agv", f"no AGV {serial!r} in this fleet")
     if command is AgvCommandKind.PAUSE:
         _refuse_if_gone(record, "paused")
+        _refuse_if_unable(fs, record, "startPause", "paused")
         if not record.paused:
             record.paused = True
             fs.outbox.append(Outgoing(record.id, Subtopic.INSTANT_ACTIONS,
                                       fs.orders.instant(record.id, "startPause", at=at)))
     elif command is AgvCommandKind.RESUME:
         _refuse_if_gone(record, "resumed")
+        _refuse_if_unable(fs, record, "stopPause", "resumed")
         if record.paused:
             record.paused = False
             fs.round_needed = True
@@ -81,6 +84,13 @@ def _refuse_if_gone(record: AgvRecord, what: str) -> None:
     if record.mode in (AgvMode.LOST, AgvMode.UNKNOWN):
         raise AgvCommandRejected("command_refused", f"{record.id} cannot be {what}: it is "
                                  f"{record.mode.value} (no state heard from it)")
+
+
+def _refuse_if_unable(fs: FleetState, record: AgvRecord, action_type: str, what: str) -> None:
+    limit = fs.instant_limits.get(record.id)
+    why = None if limit is None else limit(action_type)
+    if why is not None:
+        raise AgvCommandRejected("command_refused", f"{record.id} cannot be {what}: {why}")
 
 
 def _charge_now(fs: FleetState, record: AgvRecord, at: float) -> None:
