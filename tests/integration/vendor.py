@@ -60,10 +60,12 @@ def start_vendor(procs: ProcessPool, broker: MqttBroker, serial: str, version: s
 def start_vendor_fleet(procs: ProcessPool, endpoint: str, tmp_path: Path, broker: MqttBroker,
                        *, vendor: Mapping[str, str], agents: tuple[str, ...] = (),
                        vendor_args: Mapping[str, tuple[str, ...]] | None = None,
+                       vendor_poses: Mapping[str, tuple[float, float, float]] | None = None,
                        absent: int = 0, store: Path | None = None) -> VendorFleet:
-    """Router, dispatcher with its MQTT link, the vendor AGVs (serial -> version), and
-    agvfleet agents (the fleet's first AGVs; the vendor ones come after them). ``absent``:
-    vendor AGVs of the fleet after those, not started."""
+    """Router, dispatcher with its MQTT link, the vendor AGVs (serial -> version; each at
+    its site start pose, or at ``vendor_poses``), and agvfleet agents (the fleet's first
+    AGVs; the vendor ones come after them). ``absent``: vendor AGVs of the fleet after
+    those, not started."""
     procs.start_router(endpoint)
     n = len(agents) + len(vendor) + absent
     store = store or tmp_path / "jobs.db"
@@ -75,5 +77,6 @@ def start_vendor_fleet(procs: ProcessPool, endpoint: str, tmp_path: Path, broker
     fleet = VendorFleet(procs, broker, endpoint, store, dispatcher)
     for serial, version in vendor.items():
         fleet.vendors[serial] = start_vendor(procs, broker, serial, version,
-                                             *(vendor_args or {}).get(serial, ()))
+                                             *(vendor_args or {}).get(serial, ()),
+                                             pose=(vendor_poses or {}).get(serial))
     return fleet

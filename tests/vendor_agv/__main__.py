@@ -25,6 +25,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--speed", type=float, default=1.0)
     p.add_argument("--action-s", type=float, default=1.0)
     p.add_argument("--state-every", type=float, default=30.0)
+    p.add_argument("--vis-every", type=float, default=1.0)
     p.add_argument("--actions", default=None, help="comma-separated action types it lists")
     p.add_argument("--reject-all", action="store_true")
     p.add_argument("--see", action="store_true")
@@ -32,6 +33,7 @@ def main(argv: list[str] | None = None) -> int:
     spec = VendorSpec(broker=a.broker, manufacturer=a.manufacturer, serial=a.serial, x=a.x,
                       y=a.y, theta=a.theta, version=a.version, interface=a.interface,
                       speed=a.speed, action_s=a.action_s, state_every_s=a.state_every,
+                      vis_every_s=a.vis_every,
                       reject_all=a.reject_all, see=a.see)
     if a.actions is not None:
         spec.actions = tuple(x for x in a.actions.split(",") if x)
