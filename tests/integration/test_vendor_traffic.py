@@ -1,16 +1,19 @@
-"""Vendor AGVs under the fleet's zone leases, with real processes on a real broker: two
+"""Vendor AGVs under the fleet's traffic rules, with real processes on a real broker: two
 vendor AGVs that both need one one-at-a-time zone are never in it together (judged from
-every position they publish), and both get through."""
+every position they publish), and both get through; ``agvfleet agv pause`` of a vendor
+AGV is startPause / stopPause if its factsheet lists them, a one-line refusal if not."""
 
 from __future__ import annotations
 
 import json
 import threading
+import time
 from datetime import datetime
 from pathlib import Path
 
 import pytest
 
+from agvfleet.cli import main
 from fleet.site import load_site
 from fleet.traffic_rules import ZoneGeometry
 from fleet.transport.mqtt import MqttClient, parse_broker_url
@@ -96,3 +99,60 @@ def test_two_vendor_agvs_needing_one_crossing_take_turns(procs: ProcessPool, end
     log = fleet.dispatcher.log_text()
     assert "waits for the lease of crossing-east" in log        # they did contend for it
     assert log.count("gave back the lease of crossing-east") >= 2
+
+
+def _agv(capsys: pytest.CaptureFixture[str], endpoint: str, *args: str) -> tuple[int, str]:
+    status = main(["agv", *args, "--site", SITE, "--connect", endpoint])
+    captured = capsys.readouterr()
+    return status, (captured.out + captured.err).strip()
+
+
+def test_pausing_a_vendor_agv_follows_its_factsheet(procs: ProcessPool, endpoint: str,
+                                                   tmp_path: Path,
+                                                   capsys: pytest.CaptureFixture[str]) -> None:
+    users, acl = users_and_acl([A, B])
+    broker = MqttBroker.start(tmp_path, users=users, acl=acl, pool=procs)
+    paused: dict[str, bool] = {}
+    got = threading.Condition()
+
+    def on_state(topic: str, payload: bytes) -> None:
+        data = json.loads(payload)
+        with got:
+            paused[str(data["serialNumber"])] = bool(data["paused"])
+            got.notify_all()
+
+    watcher = MqttClient(parse_broker_url(broker.url("dispatcher", "dispatcher-pw")),
+                         client_id="test-states")
+    watcher.subscribe("uagv/v2/+/+/state", on_state)
+    watcher.connect(timeout_s=30.0)
+    try:
+        start_vendor_fleet(procs, endpoint, tmp_path, broker, vendor={A: "2.1.0", B: "2.0.0"},
+                           vendor_args={B: ("--actions", "pick,drop,cancelOrder")})
+
+        def online() -> bool:
+            status, out = _agv(capsys, endpoint, "list", "--json")
+            agvs = json.loads(out.splitlines()[-1])["agvs"] if status == 0 else []
+            return [a["connection"] for a in agvs] == ["online", "online"]
+
+        deadline = time.monotonic() + 60.0
+        while not online():
+            assert time.monotonic() < deadline, f"not both online\n{procs.report()}"
+            time.sleep(0.2)
+        status, out = _agv(capsys, endpoint, "pause", A, "--by", "tester")
+        assert status == 0 and "[paused]" in out, out
+        with got:
+            assert got.wait_for(lambda: paused.get(A) is True, 30.0), paused
+        status, out = _agv(capsys, endpoint, "resume", A, "--by", "tester")
+        assert status == 0, out
+        with got:
+            assert got.wait_for(lambda: paused.get(A) is False, 30.0), paused
+
+        status, out = _agv(capsys, endpoint, "pause", B, "--by", "tester")
+        assert status == 1 and len(out.splitlines()) == 1, out
+        assert f"{B} cannot be paused: the factsheet of {B} lists no startPause action" in out
+        status, out = _agv(capsys, endpoint, "show", B, "--json")
+        shown = json.loads(out)["agv"]
+        assert shown["paused"] is False and shown["commands"] == []     # nothing changed
+        assert paused.get(B) is False
+    finally:
+        watcher.close()
