@@ -62,6 +62,8 @@ __all__ = ["add_arguments", "run"]
 
 P99_GOAL_MS = 20.0
 CORE_GOAL = 0.5
+# The load the CPU goal is set for, states per s: 100 AGVs x 10 Hz.
+GOAL_LOAD = 1000.0
 # Jobs between stations of the bundled site, drawn in turn.
 _ROUTES = (("CUT-out", "FOLD-in"), ("FG1", "DOCK1"), ("RS3", "P3-feed"), ("BIND-out", "FG2"),
            ("P1-delivery", "CUT-in"), ("FOLD-out", "BIND-in"))
@@ -208,7 +210,8 @@ def run(args: argparse.Namespace, out: TextIO = sys.stdout) -> int:
 class _Figures:
     """What one run measured (rates per wall s, times in ms)."""
 
-    ingested_per_s: float
+    ingested_per_s: float     # processed, and superseded by a later state of the same AGV
+    superseded_per_s: float
     dropped: int
     cpu_share: float
     latencies_ms: list[float]
@@ -263,7 +266,10 @@ def _measure(args: argparse.Namespace, endpoint: str, pid: int, broker: str = ""
         latencies = [1000 * (orders.arrived[j] - t) for j, t in submitted.items()
                      if j in orders.arrived]
     wall = wall1 - wall0
-    return _Figures(ingested_per_s=(last.states_ingested - first.states_ingested) / wall,
+    superseded = last.states_superseded - first.states_superseded
+    return _Figures(ingested_per_s=(last.states_ingested - first.states_ingested
+                                    + superseded) / wall,
+                    superseded_per_s=superseded / wall,
                     dropped=last.states_dropped - first.states_dropped,
                     cpu_share=(cpu1 - cpu0) / wall, latencies_ms=latencies,
                     submitted=len(submitted), floor_ms=floor, wall_s=wall)
@@ -281,7 +287,8 @@ def _figures_json(args: argparse.Namespace, f: _Figures) -> dict[str, object]:
     return {
         "agvs": args.agvs, "rate_hz": args.rate, "offered_per_s": offered,
         "transport": "mqtt" if args.mqtt else "zenoh",
-        "window_s": f.wall_s, "ingested_per_s": f.ingested_per_s, "dropped": f.dropped,
+        "window_s": f.wall_s, "ingested_per_s": f.ingested_per_s,
+        "superseded_per_s": f.superseded_per_s, "dropped": f.dropped,
         "cpu_share": f.cpu_share, "latency_n": len(lat), "submitted": f.submitted,
         "latency_p50_ms": _percentile(lat, 50), "latency_p99_ms": p99,
         "latency_mean_ms": statistics.fmean(lat) if lat else None,
@@ -289,6 +296,7 @@ def _figures_json(args: argparse.Namespace, f: _Figures) -> dict[str, object]:
         "floor_p50_ms": _percentile(floor, 50), "floor_p99_ms": _percentile(floor, 99),
         "goals": {"cpu_share": CORE_GOAL, "p99_ms": P99_GOAL_MS,
                   "cpu_met": f.cpu_share < CORE_GOAL and f.ingested_per_s >= 0.95 * offered,
+                  "cpu_goal_load": offered == GOAL_LOAD,
                   "p99_met": p99 < P99_GOAL_MS},
     }
 
@@ -303,11 +311,14 @@ def _report(args: argparse.Namespace, f: _Figures, out: TextIO) -> None:
     print(f"bench transport: {args.agvs} AGVs x {args.rate:g} Hz of VDA 5050 states "
           f"({offered:.0f} per s offered) over {over}, {f.wall_s:.0f} s window, loopback",
           file=out)
+    merged = (f", {f.superseded_per_s:.0f} of them superseded by a later state of their AGV"
+              if f.superseded_per_s else "")
     print(f"  states ingested by the dispatcher  {rate:8.0f} per s  "
-          f"({rate / offered:.2f}x the offered load; {f.dropped} dropped)", file=out)
+          f"({rate / offered:.2f}x the offered load{merged}; {f.dropped} dropped)", file=out)
+    verdict = (_met(share < CORE_GOAL and rate >= 0.95 * offered) if offered == GOAL_LOAD
+               else f"not this load ({offered:.0f} per s offered)")
     print(f"  dispatcher CPU                     {share:8.2f} core   "
-          f"goal < {CORE_GOAL} core at 100 x 10 Hz: "
-          f"{_met(share < CORE_GOAL and rate >= 0.95 * offered)}", file=out)
+          f"goal < {CORE_GOAL} core at 100 x 10 Hz: {verdict}", file=out)
     print(f"  submit -> order (n={len(lat)} of {f.submitted})  p50 {p50:6.2f} ms  "
           f"p99 {p99:6.2f} ms   goal p99 < {P99_GOAL_MS:g} ms: {_met(p99 < P99_GOAL_MS)}",
           file=out)

@@ -140,7 +140,9 @@ def _transport(r: Record) -> list[str]:
         ["peer: bare zenoh query round trip, p50 / p99",
          f"{_num(r['floor_p50_ms'], 2)} / {_num(r['floor_p99_ms'], 2)} ms"],
     ]
-    return [f"Router, dispatcher and a load generator as processes on loopback, "
+    over = ("vendor AGVs' states over an MQTT broker" if r.get("transport") == "mqtt"
+            else "agents' states over zenoh")
+    return [f"Router, dispatcher and a load generator as processes on loopback, {over}, "
             f"{_num(r['window_s'], 0)} s measured.", "", *_table(["figure", "value"], rows), ""]
 
 

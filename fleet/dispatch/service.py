@@ -268,6 +268,7 @@ class DispatcherService:
         self._routes: dict[str, Callable[[Outgoing], None]] = {}
         self.states_ingested = 0
         self.states_dropped = 0
+        self.states_superseded = 0   # by another transport's batching (the MQTT link)
         # the dispatcher's ticks and the wall time spent in them (round time), us
         self.ticks = 0
         self.tick_us = 0
@@ -868,6 +869,7 @@ class DispatcherService:
             return DispatcherReport(
                 t=t if math.isfinite(t) else 0.0, counters=self._counters(),
                 states_ingested=self.states_ingested, states_dropped=self.states_dropped,
+                states_superseded=self.states_superseded,
                 jobs=tuple(JobStatus.from_job(j) for j in page), offset=request.offset,
                 total=len(jobs))
 

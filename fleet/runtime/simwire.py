@@ -255,7 +255,9 @@ class DispatcherReportRequest(ApiModel):
 
 class DispatcherReport(ApiModel):
     """The dispatcher now: site time, its counters, states taken in and dropped, and one
-    page of every job it has stored (``total`` of them)."""
+    page of every job it has stored (``total`` of them). ``states_superseded``: states of a
+    vendor AGV received but not processed since a later one of that AGV says all they said
+    (taken in, not lost)."""
 
     message_type = "DispatcherReport"
 
@@ -263,6 +265,7 @@ class DispatcherReport(ApiModel):
     counters: dict[str, int] = Field(default_factory=dict)
     states_ingested: Annotated[int, Field(ge=0)] = 0
     states_dropped: Annotated[int, Field(ge=0)] = 0
+    states_superseded: Annotated[int, Field(ge=0)] = 0
     jobs: tuple[JobStatus, ...] = ()
     offset: Annotated[int, Field(ge=0)] = 0
     total: Annotated[int, Field(ge=0)] = 0

@@ -30,6 +30,8 @@ def test_bench_transport_feeds_a_dispatcher_that_knows_every_agv(transport: str,
     record = json.loads(out.read_text())
     assert record["dropped"] == 0, record
     assert record["ingested_per_s"] > 0, record
+    # the goal line is the 100 x 10 Hz one: 12 x 2 Hz does not claim it
+    assert record["goals"]["cpu_goal_load"] is False
 
 
 def test_bench_api_lists_every_agv_it_offers(tmp_path: Path) -> None:
