@@ -1,17 +1,27 @@
 """The agent node: one AgentController on zenoh, driving a Vehicle (``agvfleet agent``).
 
-Topics (VDA 5050 over zenoh, ``uagv/v2/{manufacturer}/{serial}/...``):
+Its master control is behind a :class:`agents.master_link.MasterLink`: agvfleet's
+dispatcher on zenoh (``uagv/v2/{manufacturer}/{serial}/...``, the default) or any VDA 5050
+master control on an MQTT broker (:class:`agents.mqtt_link.MqttMasterLink`). Through it:
 
 - receives its ``order`` and ``instantActions``: validated on arrival; a malformed one is
   dropped with a log line and reported in the state as a ``validationError`` (§6.6.4.1)
   until the next valid order; a valid one is carried out by the order rules (accepted,
   updated, ignored or rejected with the error in the state), one log line each;
-- publishes ``state`` on events and at a steady rate (:class:`agents.cadence.AgentCadence`,
-  the simulator's own rule), ``visualization`` (pose, velocity) every period, its planned
-  path on ``fleet/{site}/agents/{serial}/path`` (visualization has no field for it),
-  ``factsheet`` on start and on request, and ``connection``: ONLINE on start, OFFLINE on an
-  orderly stop, with a liveliness token on the same key as its last will (the token vanishes
-  when the process dies or hangs past its lease: CONNECTIONBROKEN);
+- sends ``state`` on events and at a steady rate (:class:`agents.cadence.AgentCadence`,
+  the simulator's own rule), ``visualization`` (pose, velocity; over MQTT every
+  ``master_visualization_period_s``), ``factsheet`` on start and on request, and
+  ``connection``: ONLINE on start, OFFLINE on an orderly stop (the last will, on MQTT:
+  CONNECTIONBROKEN).
+
+On zenoh whatever the master's link (the world and the peers are there):
+
+- its ``visualization`` every period on ``uagv/v2/{manufacturer}/{serial}/visualization``
+  and a liveliness token on its ``connection`` key (the token vanishes when the process dies
+  or hangs past its lease: CONNECTIONBROKEN for agvfleet's dispatcher, gone for the world
+  and the peers);
+- its planned path on ``fleet/{site}/agents/{serial}/path`` (visualization has no field
+  for it);
 - hears the other AGVs' ``visualization``: its peers for the planner;
 - with traffic coordination (a :class:`agents.traffic.TrafficAgent`), shares its intent,
   asks the dispatcher for zone leases and reports whom it waits for, each traffic period
@@ -21,8 +31,12 @@ Topics (VDA 5050 over zenoh, ``uagv/v2/{manufacturer}/{serial}/...``):
 Each period: read the vehicle, publish the visualization, (lockstep: wait for the peers'
 of this tick), apply what the dispatcher sent (realtime: since the last period), run the
 traffic period if one is due, step, publish the state if due, (lockstep: say so on
-``.../stepped``, wait for the dispatcher's messages of this tick and apply them), command the
-vehicle. Every wait is bounded.
+``.../stepped``, wait for the dispatcher's messages of this tick, when the master takes part
+in lockstep ticks, and apply them), command the vehicle. Every wait is bounded.
+
+Without a traffic layer (a master control that is not ours offers no zone leases) the agent
+drives only its released base, stops at its end, and plans round what it senses and its
+peers.
 
 Example::
 
@@ -48,6 +62,7 @@ from agents.chargers import ChargerSpots
 from agents.controller import AgentController
 from agents.errors import AgentInputError, agent_error
 from agents.known_map import KnownMap
+from agents.master_link import Inbound, MasterLink, ZenohMasterLink
 from agents.observation import Observation, Peers, Sensed
 from agents.peer_board import PeerBoard, PeerReport
 from agents.traffic import REFUGE_ACTION, TrafficAgent, TrafficMap, refuge_handler
@@ -88,7 +103,7 @@ from fleet.runtime.simwire import (
 )
 from fleet.runtime.tokens import TokenTracker
 from fleet.site import Site
-from fleet.transport import BadPayloadError, subscribe_json, undeclare
+from fleet.transport import subscribe_json, undeclare
 
 __all__ = ["READY_MESSAGE", "AgentNode", "NodeConfig", "site_controller", "site_traffic",
            "warm_up"]
@@ -99,7 +114,6 @@ READY_MESSAGE = "ready: agent"
 """The start of the line logged once the node serves."""
 
 JSON = zenoh.Encoding.APPLICATION_JSON
-Inbound = Order | InstantActions
 
 
 @dataclass(frozen=True)
@@ -109,7 +123,9 @@ class NodeConfig:
     state_period_s: steady rate of the state, site s. path_period_s: of the planned path,
     site s. peer_wait_s: how long a lockstep tick waits for the live peers' visualizations.
     dispatch_wait_s: and for a live dispatcher's messages of the tick (bounds for processes
-    whose token is alive: a gone one is not waited for). idle_s: with no reading
+    whose token is alive: a gone one is not waited for). master_visualization_period_s:
+    of the visualization sent to a master control that does not read zenoh's, site s (peers
+    get it every period). idle_s: with no reading
     for this long, the node still carries out what it received and reports its state.
     inbox_limit: messages held between two periods (the oldest go first, logged).
     traffic: the traffic link's bounds.
@@ -120,6 +136,7 @@ class NodeConfig:
     path_period_s: float = 1.0
     peer_wait_s: float = 10.0
     dispatch_wait_s: float = 30.0
+    master_visualization_period_s: float = 0.5
     idle_s: float = 1.0
     inbox_limit: int = 256
     traffic: LinkConfig = field(default_factory=LinkConfig)
@@ -131,8 +148,10 @@ class AgentNode:
     def __init__(self, session: zenoh.Session, controller: AgentController, vehicle: Vehicle,
                  *, site: str, radius_of: Mapping[str, float],
                  config: NodeConfig | None = None,
-                 traffic: TrafficAgent | None = None) -> None:
-        """``traffic``: the AGV's traffic layer (None: the purely reactive agent)."""
+                 traffic: TrafficAgent | None = None,
+                 link: MasterLink | None = None) -> None:
+        """``traffic``: the AGV's traffic layer (None: the purely reactive agent). ``link``:
+        to the master control (None: agvfleet's dispatcher on ``session``)."""
         self.session = session
         self.ctl = controller
         self.vehicle = vehicle
@@ -142,11 +161,19 @@ class AgentNode:
         self.name = f"agent {self.serial}"
         self.cadence = AgentCadence(controller, state_period_s=cfg.state_period_s)
         self._man = cfg.manufacturer
+        self.link = link if link is not None else ZenohMasterLink(
+            session, manufacturer=cfg.manufacturer, serial=self.serial, name=self.name)
+        if controller.manufacturer != self.link.manufacturer:
+            raise AgentInputError(f"AgentNode {self.serial}: the controller's manufacturer "
+                                  f"{controller.manufacturer!r} is not the link's "
+                                  f"{self.link.manufacturer!r}")
         self._headers = HeaderCounter()
+        self._last_master_vis = -float("inf")
         self._board = PeerBoard(self.serial, radius_of=radius_of,
                                 default_radius=controller.radius_m)
         self._cond = threading.Condition()
         self._inbox: collections.deque[tuple[Subtopic, Inbound]] = collections.deque()
+        self._serving = False
         self._dispatched: dict[int, SimDispatched] = {}
         self._transport_errors: dict[str, Error] = {}
         self._agents: TokenTracker | None = None
@@ -176,14 +203,12 @@ class AgentNode:
 
     # ================================================================= running
     def run(self, stop: threading.Event) -> None:
-        """Serve until ``stop`` is set; say OFFLINE and withdraw the token on the way out."""
+        """Serve until ``stop`` is set; say OFFLINE, withdraw the token and stop the link on
+        the way out."""
         with contextlib.ExitStack() as stack:
             enter = stack.enter_context
-            enter(subscribe_json(self.session, self._key(Subtopic.ORDER), Order,
-                                 self._on_inbound, name=self.name, on_bad=self._on_bad))
-            enter(subscribe_json(self.session, self._key(Subtopic.INSTANT_ACTIONS),
-                                 InstantActions, self._on_inbound, name=self.name,
-                                 on_bad=self._on_bad))
+            stack.callback(self.link.stop)
+            self.link.start(self._on_inbound, self._on_bad, on_reconnect=self._reconnected)
             enter(subscribe_json(self.session, agv_topic_pattern(Subtopic.VISUALIZATION),
                                  Visualization, self._on_peer, name=self.name))
             enter(subscribe_json(self.session, dispatched_key(self.site), SimDispatched,
@@ -195,21 +220,34 @@ class AgentNode:
             if self._link is not None:
                 enter(self._link)
             t0 = self.ctl.time
-            self._put(self._key(Subtopic.CONNECTION),
-                      build_connection(self._header(Subtopic.CONNECTION, t0),
-                                       ConnectionState.ONLINE).to_json())
+            self._send_connection(ConnectionState.ONLINE, t0)
             # the token after the subscriptions: who sees it can reach them
             token = self.session.liveliness().declare_token(self._key(Subtopic.CONNECTION))
             self._publish_factsheet(t0)
-            log.info("%s %s of %s (%s)", READY_MESSAGE, self.serial, self.site, self._man)
+            self._serving = True
+            log.info("%s %s of %s (%s; master control: %s)", READY_MESSAGE, self.serial,
+                     self.site, self._man, self.link.description)
             try:
                 self._loop(stop)
             finally:
-                self._put(self._key(Subtopic.CONNECTION),
-                          build_connection(self._header(Subtopic.CONNECTION, self.ctl.time),
-                                           ConnectionState.OFFLINE).to_json())
+                self._serving = False
+                self._send_connection(ConnectionState.OFFLINE, self.ctl.time)
                 undeclare(token)
                 log.info("%s: OFFLINE", self.name)
+
+    def _send_connection(self, state: ConnectionState, t: float) -> None:
+        header = self._master_header(Subtopic.CONNECTION, t)
+        self.link.send(Subtopic.CONNECTION, build_connection(header, state))
+
+    def _reconnected(self) -> None:
+        """The link is back after a lost connection (its last will said CONNECTIONBROKEN):
+        ONLINE again, and the factsheet."""
+        if not self._serving:
+            return
+        t = self.ctl.time
+        self._send_connection(ConnectionState.ONLINE, t)
+        self._publish_factsheet(t)
+        log.info("%s: ONLINE again on %s", self.name, self.link.description)
 
     def _loop(self, stop: threading.Event) -> None:
         cfg = self.config
@@ -225,9 +263,12 @@ class AgentNode:
     def _header(self, subtopic: Subtopic, t: float) -> HeaderFields:
         return self._headers.header(self._man, self.serial, subtopic, site_timestamp(t))
 
+    def _master_header(self, subtopic: Subtopic, t: float) -> HeaderFields:
+        return self._headers.header(self.link.manufacturer, self.serial, subtopic,
+                                    site_timestamp(t))
+
     # =============================================================== receiving
-    def _on_inbound(self, key: str, message: Inbound) -> None:
-        subtopic = parse_agv_topic(key).subtopic
+    def _on_inbound(self, subtopic: Subtopic, message: Inbound) -> None:
         if message.serial_number != self.serial:
             log.warning("%s: dropped %s for %s on its own topic", self.name, subtopic.value,
                         message.serial_number)
@@ -240,13 +281,8 @@ class AgentNode:
             self._inbox.append((subtopic, message))
             self._cond.notify_all()
 
-    def _on_bad(self, key: str, exc: BadPayloadError) -> None:
+    def _on_bad(self, topic: str, reason: ProtocolError) -> None:
         """A malformed order or instantActions: a validationError until a valid order."""
-        topic = key.rsplit("/", 1)[-1]
-        # The protocol's own reason when its parser refused the payload; one refused before
-        # parsing (too large) is worded the same way, the topic being the message type.
-        cause = exc.__cause__
-        reason = cause if isinstance(cause, ProtocolError) else ProtocolError(topic, str(exc))
         error = agent_error(ErrorType.VALIDATION, f"a malformed {topic} message was dropped: "
                             f"{str(reason)[:200]}", (("topic", topic),))
         with self._cond:
@@ -313,7 +349,7 @@ class AgentNode:
             self._put(stepped_key(self.site, self.serial),
                       SimStepped(tick=sync.tick, serial=self.serial,
                                  state_header_id=header).to_json())
-            if sync.dispatcher:
+            if sync.dispatcher and self.link.shares_zenoh:
                 self._await_dispatch(sync, t)
             self._apply_inbox(t)
         if self._link is not None:
@@ -439,14 +475,21 @@ class AgentNode:
             extra = tuple(self._transport_errors.values())
         if extra:
             state = state.model_copy(update={"errors": (*state.errors, *extra)})
-        self._put(self._key(Subtopic.STATE), state.to_json())
+        self.link.send(Subtopic.STATE, state)
 
     def _publish_visualization(self, me: PeerReport) -> None:
-        header = self._header(Subtopic.VISUALIZATION, me.t)
-        vis = build_visualization(header, position=agv_position(me.x, me.y, me.theta,
-                                                                 self.ctl.map_id),
-                                  velocity=Velocity(vx=me.v, vy=0.0, omega=me.w))
+        position = agv_position(me.x, me.y, me.theta, self.ctl.map_id)
+        velocity = Velocity(vx=me.v, vy=0.0, omega=me.w)
+        vis = build_visualization(self._header(Subtopic.VISUALIZATION, me.t),
+                                  position=position, velocity=velocity)
         self._put(self._key(Subtopic.VISUALIZATION), vis.to_json())
+        if self.link.shares_zenoh or \
+                me.t - self._last_master_vis < self.config.master_visualization_period_s:
+            return
+        self._last_master_vis = me.t
+        self.link.send(Subtopic.VISUALIZATION, build_visualization(
+            self._master_header(Subtopic.VISUALIZATION, me.t), position=position,
+            velocity=velocity))
 
     def _publish_path(self, t: float) -> None:
         path = self.ctl.remaining_path() if self.ctl.order_context.nodes else None
@@ -458,18 +501,20 @@ class AgentNode:
         ctl = self.ctl
         dwa = ctl.fusion.dwa
         sheet = printing_factory_factsheet(
-            self._header(Subtopic.FACTSHEET, t),
+            self._master_header(Subtopic.FACTSHEET, t),
             speed_max=dwa.max_speed, angular_speed_max=dwa.max_yaw_rate,
             acceleration_max=dwa.max_accel, deceleration_max=dwa.max_accel,
             width=2 * ctl.radius_m, length=2 * ctl.radius_m,
             state_interval=self.config.state_period_s)
-        self._put(self._key(Subtopic.FACTSHEET), sheet.to_json())
+        self.link.send(Subtopic.FACTSHEET, sheet)
 
 
-def site_controller(site: Site, serial: str, *, fleet_size: int | None = None) -> AgentController:
+def site_controller(site: Site, serial: str, *, fleet_size: int | None = None,
+                    manufacturer: str = "agvfleet") -> AgentController:
     """The controller of AGV ``serial`` of ``site`` as :class:`sim.runner.FleetRunner` makes
     it: the known map inflated by the largest radius of the fleet (the site's first
-    ``fleet_size`` AGVs, default all), chargers and station dwell times from the site."""
+    ``fleet_size`` AGVs, default all), chargers and station dwell times from the site;
+    ``manufacturer``: the one in its headers (its master control's topics)."""
     agvs = site.agvs[:fleet_size] if fleet_size is not None else site.agvs
     agv = next((a for a in site.agvs if a.id == serial), None)
     if agv is None:
@@ -480,7 +525,8 @@ def site_controller(site: Site, serial: str, *, fleet_size: int | None = None) -
     chargers = ChargerSpots.of([(s.pose.x, s.pose.y)
                                 for s in site.stations_of(StationKind.CHARGER)])
     dwell = {s.name: s.service_s for s in site.stations if s.service_s is not None}
-    return AgentController(grid=site.grid, agv=agv, map_id=site.name, energy=site.energy,
+    return AgentController(grid=site.grid, agv=agv, manufacturer=manufacturer,
+                           map_id=site.name, energy=site.energy,
                            chargers=chargers, known_map=known, station_dwell_s=dwell)
 
 

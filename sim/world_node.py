@@ -117,6 +117,8 @@ class WorldNodeConfig:
     to run. releases: submit the production plan's jobs. agent_wait_s: a lockstep tick's
     wait for an agent's command. start_timeout_s: the wait for every participant at start.
     policy, coordination: labels of the KPI record (the dispatcher's settings).
+    dispatcher: agvfleet's dispatcher is there (False: the agents' master control is another
+    one, over MQTT; it is not waited for, and there are no releases).
     """
 
     agvs: int = 8
@@ -131,8 +133,11 @@ class WorldNodeConfig:
     manufacturer: str = "agvfleet"
     policy: str = "hungarian"
     coordination: bool = True
+    dispatcher: bool = True
 
     def __post_init__(self) -> None:
+        if self.releases and not self.dispatcher:
+            raise ValueError("the production plan's releases need agvfleet's dispatcher")
         if self.agvs < 1:
             raise ValueError(f"the world needs at least one AGV, got {self.agvs}")
         for name in ("speedup", "dt", "duration_s", "agent_wait_s", "start_timeout_s"):
@@ -237,7 +242,7 @@ class WorldNode:
         deadline = time.monotonic() + self.config.start_timeout_s
         while not stop.is_set():
             missing = [s for s in self.ids if not self._agent_alive(s)]
-            if not self._dispatcher_alive():
+            if self.config.dispatcher and not self._dispatcher_alive():
                 missing.append("the dispatcher" + (" (with --clock sim)" if
                                                    self.config.mode == "lockstep" else ""))
             if not missing:
@@ -456,6 +461,8 @@ class WorldNode:
         """Every stored job and the dispatcher's counters (empty if it does not answer)."""
         jobs: list[JobStatus] = []
         counters: dict[str, int] = {}
+        if not self.config.dispatcher:
+            return jobs, counters
         offset = 0
         key = report_key(self.site.name)
         for _ in range(10_000):  # bounded: 200 jobs a page

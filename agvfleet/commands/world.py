@@ -3,7 +3,8 @@
     agvfleet world printing-factory --agvs 3 --seed 1 --duration 300          # lockstep
     agvfleet world printing-factory --agvs 8 --mode realtime --speedup 5 --report kpis.json
 
-It waits (bounded) for the dispatcher (``--clock sim``) and every agent, logs
+It waits (bounded) for the dispatcher (``--clock sim``; not with ``--no-dispatcher``, for
+agents whose master control is another one, over MQTT) and every agent, logs
 ``ready: world ...``, runs for ``--duration`` site seconds, prints nothing but logs, and
 writes the KPIs (the fields of ``agvfleet sim --json``, plus the trajectory digest) to
 ``--report`` if given. The command line is an edge of the system: it may import the
@@ -57,6 +58,9 @@ def register(sub: Any) -> None:
                         "seconds)")
     p.add_argument("--no-releases", action="store_true",
                    help="do not submit the production plan's jobs")
+    p.add_argument("--no-dispatcher", action="store_true",
+                   help="the agents' master control is not agvfleet's dispatcher (agents "
+                        "with --mqtt): do not wait for it; no releases")
     p.add_argument("--policy", choices=[q.value for q in Policy], default="hungarian",
                    help="the dispatcher's policy, for the KPI record")
     p.add_argument("--no-coordination", action="store_true",
@@ -80,7 +84,8 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--speedup must be a positive number, got {args.speedup}")
     config = WorldNodeConfig(agvs=agvs, seed=args.seed, mode=args.mode,
                              speedup=args.speedup, duration_s=args.duration,
-                             releases=not args.no_releases, agent_wait_s=args.agent_wait,
+                             releases=not (args.no_releases or args.no_dispatcher),
+                             dispatcher=not args.no_dispatcher, agent_wait_s=args.agent_wait,
                              start_timeout_s=args.start_timeout, policy=args.policy,
                              coordination=not args.no_coordination)
     with stop_on_signals("world") as stop, node_session(

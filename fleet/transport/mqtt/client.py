@@ -25,6 +25,7 @@ Example::
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import socket
 import ssl
@@ -164,6 +165,7 @@ class MqttClient:
         self._connected = threading.Event()
         self._refused: str | None = None
         self._closed = False
+        self._last_sent: paho.MQTTMessageInfo | None = None
         self.connections = 0
         client = self._client = paho.Client(CallbackAPIVersion.VERSION2, client_id=client_id,
                                             protocol=paho.MQTTv311, clean_session=True)
@@ -237,8 +239,14 @@ class MqttClient:
         """Wait (bounded) until the connection is up; whether it is."""
         return self._connected.wait(timeout_s) and self._refused is None
 
-    def close(self) -> None:
-        """Disconnect cleanly (no last will) and stop the network thread."""
+    def close(self, *, flush_s: float = 0.0) -> None:
+        """Disconnect cleanly (no last will) and stop the network thread; with ``flush_s``,
+        first wait up to that long for the messages queued to leave (the last one sent:
+        they leave in order)."""
+        last = self._last_sent
+        if flush_s > 0 and last is not None and self.connected:
+            with contextlib.suppress(RuntimeError, ValueError):
+                last.wait_for_publish(timeout=flush_s)
         self._closed = True
         self._client.disconnect()
         self._client.loop_stop()
@@ -296,6 +304,7 @@ class MqttClient:
                 retain: bool = False) -> bool:
         """Queue one message; False when it could not be queued (no connection)."""
         info = self._client.publish(topic, payload, qos=qos, retain=retain)
+        self._last_sent = info
         return bool(info.rc == paho.MQTT_ERR_SUCCESS)
 
     def _on_message(self, client: paho.Client, userdata: Any, message: paho.MQTTMessage) -> None:
