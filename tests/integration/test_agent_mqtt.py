@@ -164,6 +164,13 @@ def test_a_2_0_agent_on_its_own_interface_and_its_last_will(
         master.wait("factsheet", lambda f: f["version"] == "2.0.0", timeout_s=DRIVE_S,
                     after=sheets, what="on request")
 
+        # the broker restarts (nothing retained): ONLINE again, and the factsheet
+        seen, sheets = master.count("connection"), master.count("factsheet")
+        broker.restart()
+        master.wait("connection", lambda c: c["connectionState"] == "ONLINE",
+                    timeout_s=DRIVE_S, after=seen, what="ONLINE after the broker's restart")
+        master.wait("factsheet", lambda f: True, timeout_s=DRIVE_S, after=sheets)
+
         # killed: the broker publishes its last will, retained
         seen = master.count("connection")
         agent.kill()
