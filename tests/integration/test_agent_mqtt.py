@@ -2,7 +2,8 @@
 
 Real processes throughout: a broker, a zenoh router, the world (realtime, no dispatcher),
 the agent, and the test's own master control (paho, plain JSON; :mod:`mqtt_master`), which
-checks every message it hears against the official schema of the agent's version.
+checks every message it hears against the official schema of the agent's version; and our
+own dispatcher driving such an agent over MQTT beside an agent on zenoh.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ from typing import Any
 
 from agvfleet.launch import AGVFLEET
 from fleet.transport.mqtt import MqttRoster, VdaAddress, mosquitto_acl
-from tests.integration.fleet import READY_S, SITE, agvfleet
+from tests.integration.fleet import READY_S, SITE, JobWatch, agvfleet, client, submit
 from tests.integration.mqtt_master import Master, edge, node, order_message
 from tests.integration.procs import ROOT, ManagedProcess, ProcessPool, free_port
 from tests.mqtt_broker import MqttBroker, require_mosquitto
@@ -27,6 +28,8 @@ START = (23.25, 1.5)
 BASE_END = (23.25, 4.25)
 HORIZON = (31.0, 4.25)
 FAR = (45.0, 4.25)
+# Bound on a job of the mixed fleet, s.
+JOB_S = 240.0
 
 
 def _broker(tmp_path: Path, procs: ProcessPool, manufacturer: str, serial: str,
@@ -201,3 +204,34 @@ def test_bad_broker_urls_logins_and_options_are_one_line(procs: ProcessPool,
     line = _agent_fails("--mqtt", broker.url("agv01", "wrong-pw"))
     assert "refused" in line and "wrong-pw" not in line
 
+
+
+def test_our_dispatcher_drives_an_mqtt_agent_beside_a_zenoh_agent(
+        procs: ProcessPool, endpoint: str, tmp_path: Path) -> None:
+    # the mixed fleet: agv01 on zenoh, agv02 over MQTT as the dispatcher's vendor AGV
+    broker = MqttBroker.start(
+        tmp_path, users={"dispatcher": "dispatcher-pw", "agv02": "agv02-pw"},
+        acl=mosquitto_acl(MqttRoster("dispatcher", {"agv02": VdaAddress("vendor", "agv02")})),
+        pool=procs)
+    procs.start_router(endpoint)
+    agvfleet(procs, "dispatcher", "dispatcher", SITE, "--clock", "sim", "--store",
+             str(tmp_path / "jobs.db"), "--agvs", "2", "--mqtt",
+             broker.url("dispatcher", "dispatcher-pw"), "--vendor", "1",
+             "--vendor-manufacturer", "vendor", "--connect", endpoint,
+             ready=r"ready: dispatcher", ready_timeout_s=READY_S)
+    agents = {
+        "agv01": agvfleet(procs, "agent-agv01", "agent", "--serial", "agv01", "--site", SITE,
+                          "--agvs", "2", "--connect", endpoint),
+        "agv02": agvfleet(procs, "agent-agv02", "agent", "--serial", "agv02", "--site", SITE,
+                          "--agvs", "2", "--mqtt", broker.url("agv02", "agv02-pw"),
+                          "--manufacturer", "vendor", "--connect", endpoint)}
+    for agent in agents.values():
+        agent.wait_for_log(r"ready: agent", timeout_s=READY_S)
+    agvfleet(procs, "world", "world", SITE, "--agvs", "2", "--mode", "realtime", "--speedup",
+             SPEEDUP, "--no-releases", "--duration", "8h", "--connect", endpoint,
+             ready=r"ready: world")
+    with client(endpoint) as session, JobWatch(session) as jobs:
+        ids = [submit(session, "CUT-out", "FOLD-in"), submit(session, "RS2", "P1-feed")]
+        done = [jobs.wait(j, {"DONE"}, timeout_s=JOB_S, procs=procs) for j in ids]
+    assert {d.assigned_agv for d in done} == {"agv01", "agv02"}
+    agents["agv02"].wait_for_log(r"order \S+ accepted", timeout_s=1.0)
