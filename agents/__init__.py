@@ -13,6 +13,11 @@ The core, transport-free:
   where charging works; :mod:`agents.errors`: the named error and the VDA 5050
   errors the agent reports.
 
+Around it: :mod:`agents.node` (the node: the world's vehicle and the peers on zenoh) and
+its link to the master control, :mod:`agents.master_link` (zenoh) or
+:mod:`agents.mqtt_link` (an MQTT broker), writing each message in the AGV's VDA 5050
+version (:mod:`agents.wire_versions`).
+
 Names are re-exported lazily (as in :mod:`planner`), so that importing one
 module does not load the planner's compiled kernels.
 """

@@ -199,6 +199,8 @@ def test_bad_broker_urls_logins_and_options_are_one_line(procs: ProcessPool,
     assert "scheme must be mqtt:// or mqtts://" in _agent_fails("--mqtt", "http://127.0.0.1:1")
     assert "no MQTT broker at" in _agent_fails("--mqtt", f"mqtt://127.0.0.1:{free_port()}")
     assert "--manufacturer needs --mqtt" in _agent_fails("--manufacturer", "acme")
+    assert "invalid interfaceName" in _agent_fails("--mqtt", f"mqtt://127.0.0.1:{free_port()}",
+                                                   "--interface-name", "uagv/+")
     require_mosquitto("a refused password")
     broker = _broker(tmp_path, procs, "agvfleet", "agv01")
     line = _agent_fails("--mqtt", broker.url("agv01", "wrong-pw"))
