@@ -131,3 +131,7 @@ class Master:
     def close(self) -> None:
         self._client.disconnect()
         self._client.loop_stop()
+        # the network thread may stop before it closes the socket
+        sock = self._client.socket()
+        if sock is not None:
+            sock.close()

@@ -264,6 +264,9 @@ class MqttClient:
                     properties: Any) -> None:
         if reason.is_failure:
             self._refused = str(reason)
+            if self.connections > 0:
+                log.error("%s: the MQTT broker %s refused the reconnection (%s); not trying "
+                          "again", self.client_id, self.broker, reason)
             self._connected.set()
             client.disconnect()
             return
@@ -283,7 +286,9 @@ class MqttClient:
                        properties: Any) -> None:
         if self._refused is None:
             self._connected.clear()
-        if not self._closed:
+        # a refused login is not a lost broker: connect() says so in its error, and paho
+        # does not reconnect after the disconnect that follows a refusal
+        if not self._closed and self._refused is None:
             log.warning("%s: lost the MQTT broker %s (%s); reconnecting", self.client_id,
                         self.broker, reason)
             if self._on_disconnect_hook is not None:
