@@ -187,7 +187,7 @@ def run(args: argparse.Namespace, out: TextIO = sys.stdout) -> int:
                                "--store", str(folder / "jobs.db"), "--connect", endpoint,
                                *mqtt],
                 ready=r"ready: dispatcher", ready_timeout_s=120.0)
-            duration = args.warmup + args.window + 5.0
+            duration = args.warmup + _FLOWING_S + args.window + 5.0   # stopped at the end
             source = (["agvfleet.bench.mqtt_load", "--broker", broker_at] if args.mqtt
                       else ["agvfleet.bench.state_load", "--connect", endpoint])
             load = subprocess.Popen(
@@ -237,8 +237,7 @@ def _measure(args: argparse.Namespace, endpoint: str, pid: int, broker: str = ""
         floor = _query_floor(session)
         time.sleep(args.warmup)
         site = "bench-transport"
-        first: DispatcherReport = query_json(session, report_key(site), DispatcherReport,
-                                              service="the dispatcher")
+        first = _flowing(session, site)
         cpu0, wall0 = _cpu_seconds(pid), time.perf_counter()
         k = 0
         while time.perf_counter() - wall0 < args.window:
@@ -273,6 +272,26 @@ def _measure(args: argparse.Namespace, endpoint: str, pid: int, broker: str = ""
                     dropped=last.states_dropped - first.states_dropped,
                     cpu_share=(cpu1 - cpu0) / wall, latencies_ms=latencies,
                     submitted=len(submitted), floor_ms=floor, wall_s=wall)
+
+
+# Bound on the load generator's first states reaching the dispatcher after the warm-up, s
+# (its interpreter and imports on a busy machine).
+_FLOWING_S = 60.0
+
+
+def _flowing(session: zenoh.Session, site: str) -> DispatcherReport:
+    """The dispatcher's report once it has taken in a state: the window starts with the load
+    flowing, however slowly the load generator started. RuntimeError past the bound."""
+    deadline = time.monotonic() + _FLOWING_S
+    while True:
+        report: DispatcherReport = query_json(session, report_key(site), DispatcherReport,
+                                              service="the dispatcher")
+        if report.states_ingested + report.states_superseded + report.states_dropped > 0:
+            return report
+        if time.monotonic() > deadline:
+            raise RuntimeError(f"no state reached the dispatcher within {_FLOWING_S:g} s of "
+                               "the warm-up: is the load generator running?")
+        time.sleep(0.2)
 
 
 def _met(ok: bool) -> str:
