@@ -44,7 +44,13 @@ from fleet.runtime.process import node_session, stop_on_signals
 from fleet.runtime.simwire import SimClock, clock_key
 from fleet.runtime.tokens import TokenTracker
 from fleet.site import Site, load_site
-from fleet.transport import check_endpoints, subscribe_json
+from fleet.transport import (
+    check_endpoints,
+    config_dict,
+    new_zid,
+    subscribe_json,
+    write_config_file,
+)
 
 __all__ = ["register", "run"]
 
@@ -175,31 +181,68 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+class _Wiring:
+    """The zenoh configuration file of every process of one run, in ``folder``.
+
+    Each fleet process gets a zenoh id of its own, and the router's configuration names
+    them all: data toward any other session (an outside monitor, a frozen viewer) goes with
+    congestion control DROP, so that a slow outsider cannot hold up the lockstep
+    (:func:`fleet.transport.outsider_qos`).
+    """
+
+    def __init__(self, folder: Path, endpoint: str, names: list[str]) -> None:
+        self.folder = folder
+        self.endpoint = endpoint
+        self.zids = {name: new_zid() for name in names}
+
+    def router(self) -> list[str]:
+        """The router's arguments."""
+        document = config_dict(mode="router", listen=[self.endpoint],
+                               fleet_zids=list(self.zids.values()))
+        path = write_config_file(self.folder / "router.json5", document)
+        return ["--config", str(path)]
+
+    def client(self, name: str) -> list[str]:
+        """The connection arguments of the fleet process ``name``."""
+        return ["--config", str(self.client_file(name))]
+
+    def client_file(self, name: str) -> Path:
+        """The configuration file of the fleet process ``name`` (written on first use)."""
+        path = self.folder / f"{name}.json5"
+        if not path.is_file():
+            write_config_file(path, config_dict(connect=[self.endpoint], zid=self.zids[name]))
+        return path
+
+
 def _run_fleet(args: argparse.Namespace, site: str, endpoint: str, store: Path, report: Path,
                launcher: Launcher, stop: threading.Event, err: TextIO) -> dict[str, Any] | None:
-    connect = ["--connect", endpoint]
+    serials = [a.id for a in load_site(args.site).agvs[:args.agvs]]
+    # the run's scratch folder (the report's): removed with it at the end
+    wiring = _Wiring(report.parent / "zenoh", endpoint,
+                     ["dispatcher", *(f"agent-{s}" for s in serials), "world", "up"])
     print(f"[up] router on {endpoint}; logs in {launcher.log_dir}", file=err)
-    launcher.start("router", ["router", "--listen", endpoint], ready=r"ready: zenoh router",
+    launcher.start("router", ["router", *wiring.router()], ready=r"ready: zenoh router",
                    ready_timeout_s=_READY_S)
     fleet = ["--agvs", str(args.agvs), *(["--no-coordination"] if args.no_coordination
                                           else [])]
     launcher.start("dispatcher", ["dispatcher", args.site, "--clock", "sim", "--store",
-                                  str(store), "--policy", args.policy, *fleet, *connect],
+                                  str(store), "--policy", args.policy, *fleet,
+                                  *wiring.client("dispatcher")],
                    ready=r"ready: dispatcher", ready_timeout_s=_READY_S)
-    serials = [a.id for a in load_site(args.site).agvs[:args.agvs]]
     agents = [launcher.start(f"agent-{s}", ["agent", "--serial", s, "--site", args.site,
-                                            *fleet, *connect]) for s in serials]
+                                            *fleet, *wiring.client(f"agent-{s}")])
+              for s in serials]
     for agent in agents:
         agent.wait_ready(r"ready: agent", timeout_s=_READY_S)
     world = launcher.start("world", [
         "world", args.site, *fleet, "--seed", str(args.seed), "--mode", args.mode,
         "--speedup", str(args.speedup), "--duration", str(args.duration),
-        "--policy", args.policy, "--report", str(report), *connect])
+        "--policy", args.policy, "--report", str(report), *wiring.client("world")])
     # once ready it stops on SIGTERM with its KPIs; before that a signal would just kill it
     world.wait_ready(r"ready: world", timeout_s=_READY_S)
     print(f"[up] {len(agents)} agents, world in {args.mode}; running "
           f"{format_duration(args.duration)} of site time", file=err)
-    finished = _watch(site, endpoint, launcher, world, len(agents), stop, err)
+    finished = _watch(site, wiring.client_file("up"), launcher, world, len(agents), stop, err)
     if not finished:
         world.stop()
     status = world.popen.wait(60)
@@ -217,12 +260,12 @@ def _run_fleet(args: argparse.Namespace, site: str, endpoint: str, store: Path, 
     return kpis
 
 
-def _watch(site: str, endpoint: str, launcher: Launcher, world: Launched, agents: int,
+def _watch(site: str, config: Path, launcher: Launcher, world: Launched, agents: int,
            stop: threading.Event, err: TextIO) -> bool:
     """Print the live summary until the world exits (True) or a stop is asked (False); a
     process that dies meanwhile stops the run."""
     summary = _Summary()
-    with node_session(connect=[endpoint], config_file=None, name="up") as session, \
+    with node_session(connect=None, config_file=str(config), name="up") as session, \
             subscribe_json(session, clock_key(site), SimClock, summary.on_clock, name="up"), \
             subscribe_json(session, jobs_status_pattern(site), JobStatus, summary.on_job,
                            name="up"), \

@@ -20,6 +20,9 @@ from fleet.transport.config import (
     config_get,
     load_config_file,
     make_config,
+    new_zid,
+    outsider_qos,
+    write_config_file,
 )
 from fleet.transport.endpoints import Endpoint, check_endpoints, parse_endpoint
 from fleet.transport.entities import close, undeclare
@@ -108,7 +111,9 @@ __all__ = [
     "encode",
     "load_config_file",
     "make_config",
+    "new_zid",
     "open_session",
+    "outsider_qos",
     "parse_endpoint",
     "publish_json",
     "query_json",
@@ -122,4 +127,5 @@ __all__ = [
     "wait_for_router",
     "wait_for_subscriber",
     "wait_until",
+    "write_config_file",
 ]

@@ -13,11 +13,22 @@ Rules that hold for every configuration made here:
   within about 3 s; the lease a node announces is the one its peers use to drop it;
 - a client gives up opening after ``connect_timeout_s`` (the router must be there), but once
   connected it reconnects by itself when the router goes away and comes back.
+
+A router given ``fleet_zids`` (the zenoh ids of the fleet's own processes, each set with
+``zid``) forwards data toward every other session with congestion control DROP, whatever the
+publisher asked for: the fleet publishes with BLOCK so that nothing of the lockstep or the job
+pipeline is lost, and on a shared router a BLOCK message waits for the slowest subscriber's
+queue, which stalls the publisher's link for everyone. Toward an outsider (a monitoring tool,
+a frozen viewer) a message that finds the queue full is dropped after the router's bounded
+wait instead (:func:`outsider_qos`).
 """
 
 from __future__ import annotations
 
 import json
+import os
+import re
+import secrets
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -42,6 +53,9 @@ __all__ = [
     "config_get",
     "load_config_file",
     "make_config",
+    "new_zid",
+    "outsider_qos",
+    "write_config_file",
 ]
 
 Mode = Literal["peer", "client", "router"]
@@ -63,6 +77,60 @@ RECONNECT_RETRY: Mapping[str, float] = {
     "period_max_ms": 1000,
     "period_increase_factor": 2,
 }
+
+
+# A zenoh id as a configuration's ``id`` takes it: 1 to 32 lowercase hex digits, the first
+# not 0 (zenoh refuses leading zeros).
+_ZID = re.compile(r"^[1-9a-f][0-9a-f]{0,31}$")
+
+
+def new_zid() -> str:
+    """A random zenoh id (16 bytes, lowercase hex) to give one process (``zid``)."""
+    while True:
+        zid = secrets.token_hex(16)
+        if zid[0] != "0":
+            return zid
+
+
+def _check_zid(zid: str) -> str:
+    if not isinstance(zid, str) or not _ZID.match(zid):
+        raise TransportConfigError(
+            f"zenoh id {zid!r} must be 1 to 32 lowercase hex digits, the first not 0"
+        )
+    return zid
+
+
+def outsider_qos(fleet_zids: Sequence[str]) -> dict[str, Any]:
+    """A router's ``qos`` section: data toward any session but ``fleet_zids`` goes with
+    congestion control DROP, toward the fleet's own sessions with BLOCK.
+
+    zenoh's QoS overwrite matches a session by its id only, never by "not this id", so the
+    first item turns every session to DROP and the second turns the fleet's back to BLOCK.
+    Only puts and deletes are concerned: queries and replies keep what their sender chose.
+    """
+    zids = [_check_zid(z) for z in fleet_zids]
+    if not zids:
+        raise TransportConfigError("outsider_qos needs the zenoh ids of the fleet's processes")
+    data = ["put", "delete"]
+    return {"network": [
+        {"id": "outsiders get data they can drop", "messages": data, "flows": ["egress"],
+         "key_exprs": ["**"], "overwrite": {"congestion_control": "drop"}},
+        {"id": "the fleet gets all its data", "zids": zids, "messages": data,
+         "flows": ["egress"], "key_exprs": ["**"], "overwrite": {"congestion_control": "block"}},
+    ]}
+
+
+def write_config_file(path: str | Path, document: Mapping[str, Any]) -> Path:
+    """Write a configuration document (:func:`config_dict`) as a file a node loads with
+    ``--config``; readable by its owner only (mode 0600), as it may hold a password."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+    with os.fdopen(fd, "w", encoding="utf-8") as out:
+        os.fchmod(out.fileno(), 0o600)  # an existing file keeps its mode through O_CREAT
+        json.dump(document, out, indent=2, sort_keys=True)
+        out.write("\n")
+    return path
 
 
 @dataclass(frozen=True)
@@ -158,6 +226,8 @@ def config_dict(
     connect_timeout_s: float = DEFAULT_CONNECT_TIMEOUT_S,
     gossip: bool = False,
     allow_remote: bool = False,
+    zid: str | None = None,
+    fleet_zids: Sequence[str] | None = None,
 ) -> dict[str, Any]:
     """The zenoh configuration document that :func:`make_config` loads (see its docstring)."""
     mode = _check_mode(mode)
@@ -179,6 +249,8 @@ def config_dict(
         raise TransportConfigError("lease_s and connect_timeout_s must be positive seconds")
     if keep_alive < 1:
         raise TransportConfigError(f"keep_alive must be at least 1, not {keep_alive}")
+    if fleet_zids is not None and mode != "router":
+        raise TransportConfigError("fleet_zids is a router's setting")
 
     connect_section: dict[str, Any] = {"endpoints": list(connect), "retry": dict(RECONNECT_RETRY)}
     if mode != "router":
@@ -215,6 +287,10 @@ def config_dict(
         document["transport"]["auth"] = {"usrpwd": usrpwd}
     if access_control is not None:
         document["access_control"] = {"enabled": True, **dict(access_control)}
+    if zid is not None:
+        document["id"] = _check_zid(zid)
+    if fleet_zids is not None:
+        document["qos"] = outsider_qos(fleet_zids)
     return document
 
 
@@ -239,6 +315,8 @@ def make_config(
     connect_timeout_s: float = DEFAULT_CONNECT_TIMEOUT_S,
     gossip: bool = False,
     allow_remote: bool = False,
+    zid: str | None = None,
+    fleet_zids: Sequence[str] | None = None,
 ) -> zenoh.Config:
     """A zenoh configuration for one node.
 
@@ -253,6 +331,9 @@ def make_config(
     ``connect_timeout_s``: how long opening may wait for the first connection, s.
     ``gossip``: gossip scouting (peers learning each other through the router); off by default.
     ``allow_remote``: accept endpoints that are not loopback.
+    ``zid``: this node's zenoh id (lowercase hex, :func:`new_zid`); default a random one.
+    ``fleet_zids``: a router's list of the fleet's own processes' ids; data toward any other
+    session is sent with congestion control DROP (:func:`outsider_qos`).
 
     Raises :class:`TransportConfigError` for any bad parameter.
     """
@@ -260,7 +341,7 @@ def make_config(
         mode=mode, connect=connect, listen=listen, tls=tls, credentials=credentials,
         users_file=users_file, access_control=access_control, lease_s=lease_s,
         keep_alive=keep_alive, connect_timeout_s=connect_timeout_s, gossip=gossip,
-        allow_remote=allow_remote,
+        allow_remote=allow_remote, zid=zid, fleet_zids=fleet_zids,
     )
     return _to_zenoh(document, f"{mode} configuration")
 

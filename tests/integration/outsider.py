@@ -1,0 +1,87 @@
+"""An outside zenoh client that watches the fleet and keeps up badly: a test helper process.
+
+    python -m tests.integration.outsider --connect tcp/127.0.0.1:7447 --mode slow
+    python -m tests.integration.outsider --connect tcp/127.0.0.1:7447 --mode hung
+
+It subscribes to ``uagv/v2/**`` (as a monitoring tool that checks every VDA 5050 message
+would) and logs ``ready: outsider`` once the subscription is declared. ``slow``: its
+callback takes ``--delay-ms`` (20 ms by default) per message; ``hung``: its callback never
+returns after the first message (a frozen viewer). Either way it reads far fewer messages
+than a lockstep fleet sends, so the router's queue toward it fills. It runs until SIGTERM.
+``--user``/``--password-file`` log it in to a router that asks for a password.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+import signal
+import sys
+import threading
+import time
+from types import FrameType
+
+import zenoh
+
+from fleet.transport import Credentials, make_config, open_session, wait_for_router
+
+__all__ = ["main"]
+
+log = logging.getLogger("outsider")
+
+# How long opening waits for the router, s (it may still be starting).
+_CONNECT_TIMEOUT_S = 60.0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Watch ``uagv/v2/**`` badly until SIGTERM; 0 after a clean stop."""
+    parser = argparse.ArgumentParser(prog="outsider")
+    parser.add_argument("--connect", required=True)
+    parser.add_argument("--mode", choices=("slow", "hung"), required=True)
+    parser.add_argument("--delay-ms", type=float, default=20.0)
+    parser.add_argument("--key", default="uagv/v2/**")
+    parser.add_argument("--user", default=None)
+    parser.add_argument("--password-file", default=None)
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, stream=sys.stdout,
+                        format="%(asctime)s outsider %(levelname)s %(message)s")
+    stop = threading.Event()
+    frozen = threading.Event()   # never set: the hung callback waits on it for ever
+
+    def on_signal(signum: int, frame: FrameType | None) -> None:
+        stop.set()
+
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, on_signal)
+    received = 0
+
+    def on_sample(sample: zenoh.Sample) -> None:
+        nonlocal received
+        received += 1
+        if args.mode == "hung":
+            log.info("hanging in the callback on %s", sample.key_expr)
+            frozen.wait()
+        time.sleep(args.delay_ms / 1000)
+
+    credentials = (Credentials.from_file(args.user, args.password_file)
+                   if args.user and args.password_file else None)
+    config = make_config(connect=[args.connect], credentials=credentials,
+                         connect_timeout_s=_CONNECT_TIMEOUT_S)
+    with open_session(config, name="outsider") as session:
+        wait_for_router(session, timeout_s=_CONNECT_TIMEOUT_S)
+        subscriber = session.declare_subscriber(args.key, on_sample)
+        log.info("ready: outsider (%s) on %s", args.mode, args.key)
+        while not stop.wait(0.5):
+            pass
+        log.info("stopping after %d messages", received)
+        if args.mode == "hung":
+            # the callback thread never returns: leave without undeclaring (it would wait)
+            sys.stdout.flush()
+            os._exit(0)
+        subscriber.undeclare()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
