@@ -24,6 +24,7 @@ import argparse
 import json
 import logging
 import math
+import secrets
 import shutil
 import sys
 import tempfile
@@ -45,11 +46,15 @@ from fleet.runtime.simwire import SimClock, clock_key
 from fleet.runtime.tokens import TokenTracker
 from fleet.site import Site, load_site
 from fleet.transport import (
+    Credentials,
+    SiteRoster,
     check_endpoints,
     config_dict,
     new_zid,
+    site_access_control,
     subscribe_json,
     write_config_file,
+    write_private_file,
 )
 
 __all__ = ["register", "run"]
@@ -95,6 +100,11 @@ def register(sub: Any) -> None:
     p.add_argument("--log-dir", type=Path, default=None,
                    help="keep every process's log here (default: a temporary folder, "
                         "removed at the end unless something failed)")
+    p.add_argument("--secure", action="store_true",
+                   help="a router that asks every process for its own user name and password "
+                        "(written to files only their owner can read in the run's folder) "
+                        "and lets each do only its part: only the dispatcher commands AGVs, "
+                        "each agent speaks only for its own AGV; no outside client gets in")
     p.add_argument("--json", action="store_true", help="print the KPIs as one JSON object")
     p.set_defaults(func=run)
 
@@ -139,6 +149,9 @@ def _check(args: argparse.Namespace, site: Site) -> None:
         raise UserError(f"--speedup must be a positive number, got {args.speedup}")
     if args.endpoint is not None:
         check_endpoints([args.endpoint], allow_remote=False, what="--endpoint")
+    if args.secure and args.vendor:
+        raise UserError("--secure is for the zenoh fleet; the MQTT run of --vendor has its "
+                        "own broker users (see deploy/mosquitto)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -181,24 +194,50 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+# The VDA 5050 manufacturer of the agents' topics (the agent's and dispatcher's default).
+_MANUFACTURER = "agvfleet"
+
+
 class _Wiring:
-    """The zenoh configuration file of every process of one run, in ``folder``.
+    """The zenoh configuration file of every process of one run, in ``folder`` (mode 0600).
 
     Each fleet process gets a zenoh id of its own, and the router's configuration names
     them all: data toward any other session (an outside monitor, a frozen viewer) goes with
     congestion control DROP, so that a slow outsider cannot hold up the lockstep
     (:func:`fleet.transport.outsider_qos`).
+
+    ``secure``: each process also gets a user name (the agent's is its serial number) and a
+    random password, and the router a dictionary of them and the site's access control
+    (:func:`fleet.transport.site_access_control`, with the world's role): a session without
+    a listed user is refused.
     """
 
-    def __init__(self, folder: Path, endpoint: str, names: list[str]) -> None:
+    def __init__(self, folder: Path, endpoint: str, *, site: str, serials: list[str],
+                 secure: bool) -> None:
         self.folder = folder
         self.endpoint = endpoint
-        self.zids = {name: new_zid() for name in names}
+        self.site = site
+        self.serials = serials
+        self.secure = secure
+        # process name -> user name
+        self.users = {"dispatcher": "dispatcher", "world": "world", "up": "up",
+                      **{f"agent-{s}": s for s in serials}}
+        self.zids = {name: new_zid() for name in self.users}
+        self.passwords = {name: secrets.token_urlsafe(24) for name in self.users}
 
     def router(self) -> list[str]:
         """The router's arguments."""
         document = config_dict(mode="router", listen=[self.endpoint],
                                fleet_zids=list(self.zids.values()))
+        if self.secure:
+            users = write_private_file(self.folder / "zenoh-users.txt", "".join(
+                f"{self.users[n]}:{self.passwords[n]}\n" for n in self.users))
+            roster = SiteRoster(site=self.site, manufacturer=_MANUFACTURER,
+                                agents=tuple(self.serials), dispatchers=("dispatcher",),
+                                operators=(), viewers=("up",), worlds=("world",))
+            document = config_dict(mode="router", listen=[self.endpoint],
+                                   fleet_zids=list(self.zids.values()), users_file=users,
+                                   access_control=site_access_control(roster))
         path = write_config_file(self.folder / "router.json5", document)
         return ["--config", str(path)]
 
@@ -210,7 +249,10 @@ class _Wiring:
         """The configuration file of the fleet process ``name`` (written on first use)."""
         path = self.folder / f"{name}.json5"
         if not path.is_file():
-            write_config_file(path, config_dict(connect=[self.endpoint], zid=self.zids[name]))
+            credentials = (Credentials(self.users[name], self.passwords[name]) if self.secure
+                           else None)
+            write_config_file(path, config_dict(connect=[self.endpoint], zid=self.zids[name],
+                                                credentials=credentials))
         return path
 
 
@@ -218,9 +260,11 @@ def _run_fleet(args: argparse.Namespace, site: str, endpoint: str, store: Path, 
                launcher: Launcher, stop: threading.Event, err: TextIO) -> dict[str, Any] | None:
     serials = [a.id for a in load_site(args.site).agvs[:args.agvs]]
     # the run's scratch folder (the report's): removed with it at the end
-    wiring = _Wiring(report.parent / "zenoh", endpoint,
-                     ["dispatcher", *(f"agent-{s}" for s in serials), "world", "up"])
+    wiring = _Wiring(report.parent / "zenoh", endpoint, site=site, serials=serials,
+                     secure=args.secure)
     print(f"[up] router on {endpoint}; logs in {launcher.log_dir}", file=err)
+    if args.secure:
+        print(f"[up] secure: each process's user and password in {wiring.folder}", file=err)
     launcher.start("router", ["router", *wiring.router()], ready=r"ready: zenoh router",
                    ready_timeout_s=_READY_S)
     fleet = ["--agvs", str(args.agvs), *(["--no-coordination"] if args.no_coordination

@@ -23,6 +23,7 @@ from fleet.transport.config import (
     new_zid,
     outsider_qos,
     write_config_file,
+    write_private_file,
 )
 from fleet.transport.endpoints import Endpoint, check_endpoints, parse_endpoint
 from fleet.transport.entities import close, undeclare
@@ -128,4 +129,5 @@ __all__ = [
     "wait_for_subscriber",
     "wait_until",
     "write_config_file",
+    "write_private_file",
 ]

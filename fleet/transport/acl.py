@@ -25,6 +25,14 @@ common name of its client certificate (mutual TLS). Roles:
   ``fleet/{site}/agvs/*`` (list, status, commands) and the
   dispatcher's report, and reads everything a viewer reads.
 - viewer: reads ``uagv/v2/**`` and ``fleet/{site}/**`` and their tokens; sends nothing.
+- world (a simulated site only, ``worlds`` in the roster): publishes the simulation's clock,
+  world, KPIs and every vehicle's observation under ``fleet/{site}/sim/``, serves the clock,
+  reads the agents' commands and every vehicle's and the dispatcher's tokens, and submits jobs
+  and asks for the dispatcher's report as an operator does. With a world in the roster, agent
+  S also reads its own observation, the clock and the dispatcher's stepping
+  (``.../sim/dispatched``, the ``.../sim/dispatcher`` token) and publishes only its own
+  ``.../sim/agv/S/stepped`` and ``.../command``; the dispatcher reads the clock and every
+  agent's ``stepped``, publishes ``.../sim/dispatched`` and holds ``.../sim/dispatcher``.
 
 zenoh ACL flows are seen from the router: ``ingress`` is a message from the subject into the
 router, ``egress`` one from the router out to the subject. So "publish" is an ingress put,
@@ -84,6 +92,8 @@ class SiteRoster:
     dispatchers: tuple[str, ...] = ("dispatcher",)
     operators: tuple[str, ...] = ("operator",)
     viewers: tuple[str, ...] = ("viewer",)
+    # The simulated world's processes (none on a real site).
+    worlds: tuple[str, ...] = ()
     # How the router knows each name: user names (usrpwd), certificate CNs (mTLS), or both.
     identities: Identities = "usernames"
 
@@ -93,7 +103,8 @@ class SiteRoster:
                 raise TransportConfigError(
                     f"ACL roster: {label} {value!r} may hold only letters, digits, '.', '_', '-'"
                 )
-        names = [*self.agents, *self.dispatchers, *self.operators, *self.viewers]
+        names = [*self.agents, *self.dispatchers, *self.operators, *self.viewers,
+                 *self.worlds]
         for name in names:
             if not _CHUNK.match(name):
                 raise TransportConfigError(
@@ -129,6 +140,14 @@ def _read_rules(prefix: str, keys: list[str]) -> list[dict[str, Any]]:
     ]
 
 
+def _query_rules(prefix: str, keys: list[str]) -> list[dict[str, Any]]:
+    """Rules to ask the queryables of ``keys`` and get their answers."""
+    return [
+        _rule(f"{prefix} asks", "ingress", ["query"], keys),
+        _rule(f"{prefix} gets answers", "egress", ["reply", "declare_queryable"], keys),
+    ]
+
+
 def site_access_control(roster: SiteRoster) -> dict[str, Any]:
     """The ``access_control`` section (rules, subjects, policies) for ``roster``'s site."""
     vda = f"uagv/v2/{roster.manufacturer}"
@@ -138,6 +157,8 @@ def site_access_control(roster: SiteRoster) -> dict[str, Any]:
     alive = f"{fleet}/dispatcher/alive"
     report = f"{fleet}/dispatcher/report"
     leases = f"{fleet}/traffic/*/lease"
+    sim = f"{fleet}/sim"
+    simulated = bool(roster.worlds)
     rules: list[dict[str, Any]] = []
     policies: list[dict[str, Any]] = []
     subjects: list[dict[str, Any]] = []
@@ -163,6 +184,10 @@ def site_access_control(roster: SiteRoster) -> dict[str, Any]:
     rules += _read_rules("agents watch each other:", [
         *(f"uagv/v2/*/*/{topic}" for topic in PEER_TOPICS), f"{fleet}/agents/*/path",
         f"{fleet}/traffic/*/intent"])
+    if simulated:
+        rules += _read_rules("agents follow the world:", [
+            f"{sim}/clock", f"{sim}/dispatched", f"{sim}/dispatcher"])
+        rules += _query_rules("agents ask the world's clock:", [f"{sim}/clock"])
     agent_shared = [r["id"] for r in rules]
     for serial in roster.agents:
         own = f"{vda}/{serial}"
@@ -189,6 +214,16 @@ def site_access_control(roster: SiteRoster) -> dict[str, Any]:
                   ["declare_subscriber"], inbox),
             _rule(f"agent {serial} receives its orders", "egress", ["put", "delete"], inbox),
         ]
+        if simulated:
+            mine += [
+                _rule(f"agent {serial} reports its simulated steps", "ingress",
+                      ["put", "delete"], [f"{sim}/agv/{serial}/stepped",
+                                          f"{sim}/agv/{serial}/command"]),
+                *_read_rules(f"agent {serial} reads its observation:",
+                             [f"{sim}/agv/{serial}/obs"]),
+                _rule(f"agent {serial} learns who follows its steps", "egress",
+                      ["declare_subscriber"], [f"{sim}/**"]),
+            ]
         rules += mine
         policy(f"agent {serial}", (serial,), agent_shared + [r["id"] for r in mine])
 
@@ -212,6 +247,16 @@ def site_access_control(roster: SiteRoster) -> dict[str, Any]:
         *_read_rules("dispatcher reads vehicles:", ["uagv/v2/**"]),
         *_read_rules("dispatcher reads wait reports:", [f"{fleet}/traffic/*/waits"]),
     ]
+    if simulated:
+        dispatcher += [
+            _rule("dispatcher reports its simulated ticks", "ingress", ["put", "delete"],
+                  [f"{sim}/dispatched"]),
+            _rule("dispatcher holds its simulation token", "ingress", ["liveliness_token"],
+                  [f"{sim}/dispatcher"]),
+            *_read_rules("dispatcher follows the world:",
+                         [f"{sim}/clock", f"{sim}/agv/*/stepped"]),
+            *_query_rules("dispatcher asks the world's clock:", [f"{sim}/clock"]),
+        ]
     rules += dispatcher
     policy("dispatchers", roster.dispatchers, [r["id"] for r in dispatcher])
 
@@ -226,6 +271,22 @@ def site_access_control(roster: SiteRoster) -> dict[str, Any]:
     rules += operator
     policy("operators", roster.operators, [r["id"] for r in operator + viewer])
     policy("viewers", roster.viewers, [r["id"] for r in viewer])
+    if simulated:
+        world = [
+            _rule("world publishes the simulation", "ingress", ["put", "delete"],
+                  [f"{sim}/clock", f"{sim}/world", f"{sim}/kpis", f"{sim}/agv/*/obs"]),
+            _rule("world serves its clock", "ingress", ["declare_queryable", "reply"],
+                  [f"{sim}/clock"]),
+            _rule("world is asked its clock", "egress", ["query"], [f"{sim}/clock"]),
+            _rule("world learns who listens to it", "egress", ["declare_subscriber"],
+                  ["uagv/v2/**", f"{fleet}/**"]),
+            *_read_rules("world reads the commands and tokens:", [
+                f"{sim}/agv/*/command", f"{sim}/dispatcher", "uagv/v2/*/*/connection",
+                alive]),
+            *_query_rules("world submits jobs and asks for the report:", [jobs, report]),
+        ]
+        rules += world
+        policy("worlds", roster.worlds, [r["id"] for r in world])
     return {
         "enabled": True,
         "default_permission": "deny",

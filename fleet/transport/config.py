@@ -56,6 +56,7 @@ __all__ = [
     "new_zid",
     "outsider_qos",
     "write_config_file",
+    "write_private_file",
 ]
 
 Mode = Literal["peer", "client", "router"]
@@ -120,17 +121,22 @@ def outsider_qos(fleet_zids: Sequence[str]) -> dict[str, Any]:
     ]}
 
 
-def write_config_file(path: str | Path, document: Mapping[str, Any]) -> Path:
-    """Write a configuration document (:func:`config_dict`) as a file a node loads with
-    ``--config``; readable by its owner only (mode 0600), as it may hold a password."""
+def write_private_file(path: str | Path, text: str) -> Path:
+    """Write ``text`` to ``path``, readable and writable by its owner only (mode 0600) from
+    the start: a password never sits in a file others can read."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
     with os.fdopen(fd, "w", encoding="utf-8") as out:
         os.fchmod(out.fileno(), 0o600)  # an existing file keeps its mode through O_CREAT
-        json.dump(document, out, indent=2, sort_keys=True)
-        out.write("\n")
+        out.write(text)
     return path
+
+
+def write_config_file(path: str | Path, document: Mapping[str, Any]) -> Path:
+    """Write a configuration document (:func:`config_dict`) as a file a node loads with
+    ``--config``; mode 0600, as it may hold a password (:func:`write_private_file`)."""
+    return write_private_file(path, json.dumps(document, indent=2, sort_keys=True) + "\n")
 
 
 @dataclass(frozen=True)

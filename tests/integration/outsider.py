@@ -7,7 +7,8 @@ It subscribes to ``uagv/v2/**`` (as a monitoring tool that checks every VDA 5050
 would) and logs ``ready: outsider`` once the subscription is declared. ``slow``: its
 callback takes ``--delay-ms`` (20 ms by default) per message; ``hung``: its callback never
 returns after the first message (a frozen viewer). Either way it reads far fewer messages
-than a lockstep fleet sends, so the router's queue toward it fills. It runs until SIGTERM.
+than a lockstep fleet sends, so the router's queue toward it fills. It logs ``first
+message on KEY`` when the first one comes, and runs until SIGTERM.
 ``--user``/``--password-file`` log it in to a router that asks for a password.
 """
 
@@ -31,7 +32,7 @@ __all__ = ["main"]
 log = logging.getLogger("outsider")
 
 # How long opening waits for the router, s (it may still be starting).
-_CONNECT_TIMEOUT_S = 60.0
+_CONNECT_TIMEOUT_S = 120.0
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -59,8 +60,10 @@ def main(argv: list[str] | None = None) -> int:
     def on_sample(sample: zenoh.Sample) -> None:
         nonlocal received
         received += 1
+        if received == 1:
+            log.info("first message on %s", sample.key_expr)
         if args.mode == "hung":
-            log.info("hanging in the callback on %s", sample.key_expr)
+            log.info("hanging in the callback")
             frozen.wait()
         time.sleep(args.delay_ms / 1000)
 
