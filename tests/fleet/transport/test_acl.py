@@ -149,3 +149,45 @@ def test_the_acl_command_names_a_bad_roster(capsys: pytest.CaptureFixture[str]) 
 
     assert main(["acl", "plant", "--manufacturer", "acme", "--agent", "agv/1"]) == 1
     assert "agvfleet acl: ACL roster: name 'agv/1' may hold only" in capsys.readouterr().err
+
+
+SIM_ROSTER = SiteRoster(site="plant", manufacturer="acme", agents=("agv-1", "agv-2"),
+                        worlds=("world",))
+
+
+def test_without_a_world_nothing_of_the_simulation_is_allowed() -> None:
+    acl = site_access_control(ROSTER)
+    assert not any("/sim" in key for rule in acl["rules"] for key in rule["key_exprs"])
+    assert not any(p["id"] == "worlds" for p in acl["policies"])
+
+
+def test_in_simulation_each_agent_steps_only_for_itself_and_the_world_drives_the_clock() -> None:
+    acl = site_access_control(SIM_ROSTER)
+    make_config(mode="router", access_control=acl)  # zenoh accepts the section
+    sim = "fleet/plant/sim"
+    agent = _rules_of(acl, "agent agv-1")
+    assert {k for k in _allowed(agent, "ingress", "put") if "/sim/" in k} == {
+        f"{sim}/agv/agv-1/stepped", f"{sim}/agv/agv-1/command"}
+    assert {k for k in _allowed(agent, "egress", "put") if "/sim/" in k} == {
+        f"{sim}/agv/agv-1/obs", f"{sim}/clock", f"{sim}/dispatched", f"{sim}/dispatcher"}
+    world = _rules_of(acl, "worlds")
+    assert _allowed(world, "ingress", "put") == {
+        f"{sim}/clock", f"{sim}/world", f"{sim}/kpis", f"{sim}/agv/*/obs"}
+    assert _allowed(world, "ingress", "declare_queryable") == {f"{sim}/clock"}
+    assert _allowed(world, "ingress", "query") == {"fleet/plant/jobs/**",
+                                                   "fleet/plant/dispatcher/report"}
+    dispatcher = _rules_of(acl, "dispatchers")
+    assert {k for k in _allowed(dispatcher, "ingress", "put") if "/sim/" in k} == {
+        f"{sim}/dispatched"}
+    assert _allowed(dispatcher, "ingress", "liveliness_token") == {
+        "fleet/plant/dispatcher/alive", f"{sim}/dispatcher"}
+    # nobody but the dispatcher publishes orders, in simulation too
+    for policy in acl["policies"]:
+        if policy["id"] != "dispatchers":
+            assert not any(k.endswith(("/order", "/instantActions"))
+                           for k in _allowed(_rules_of(acl, policy["id"]), "ingress", "put"))
+
+
+def test_a_world_named_twice_is_refused() -> None:
+    with pytest.raises(TransportConfigError, match="appear"):
+        SiteRoster(site="plant", manufacturer="acme", agents=("world",), worlds=("world",))

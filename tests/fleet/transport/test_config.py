@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import stat
 from pathlib import Path
+from typing import Any
 
 import pytest
 import zenoh
@@ -17,6 +19,9 @@ from fleet.transport import (
     config_get,
     load_config_file,
     make_config,
+    new_zid,
+    write_config_file,
+    write_private_file,
 )
 
 
@@ -184,3 +189,49 @@ def test_bad_config_files_are_named(
 def test_a_missing_config_file_is_named(tmp_path: Path) -> None:
     with pytest.raises(TransportConfigError, match="does not exist"):
         load_config_file(tmp_path / "nope.json5")
+
+
+def test_a_router_sends_outsiders_data_they_can_drop_and_the_fleet_all_of_it() -> None:
+    fleet = [new_zid(), new_zid()]
+    config = make_config(mode="router", fleet_zids=fleet)
+    outsiders, own = config_get(config, "qos/network")
+    # zenoh fills in the keys left out (as null)
+    assert outsiders["overwrite"]["congestion_control"] == "drop"
+    assert not outsiders.get("zids")
+    assert own["overwrite"]["congestion_control"] == "block" and own["zids"] == fleet
+    assert outsiders["flows"] == own["flows"] == ["egress"]
+    assert outsiders["messages"] == own["messages"] == ["put", "delete"]
+    assert config_get(make_config(zid=fleet[0]), "id") == fleet[0]
+
+
+@pytest.mark.parametrize(("kwargs", "why"), [
+    ({"zid": "0abc"}, "the first not 0"),
+    ({"zid": "ABC"}, "lowercase hex"),
+    ({"zid": "a" * 33}, "1 to 32"),
+    ({"mode": "router", "fleet_zids": []}, "needs the zenoh ids"),
+    ({"mode": "router", "fleet_zids": ["xyz"]}, "lowercase hex"),
+    ({"fleet_zids": ["abc"]}, "a router's setting"),
+])
+def test_bad_zenoh_ids_are_refused(kwargs: dict[str, Any], why: str) -> None:
+    with pytest.raises(TransportConfigError, match=why):
+        make_config(**kwargs)
+
+
+def test_new_zids_are_what_zenoh_takes() -> None:
+    zids = {new_zid() for _ in range(200)}
+    assert len(zids) == 200
+    for zid in list(zids)[:5]:
+        make_config(zid=zid)
+
+
+def test_config_files_are_written_for_their_owner_only(tmp_path: Path) -> None:
+    path = tmp_path / "zenoh" / "agv01.json5"
+    path.parent.mkdir()
+    path.write_text("old", encoding="utf-8")
+    path.chmod(0o644)
+    write_config_file(path, config_dict(credentials=Credentials("agv01", "secret")))
+    assert stat.S_IMODE(path.stat().st_mode) == 0o600
+    config = load_config_file(path)
+    assert config_get(config, "transport/auth/usrpwd/user") == "agv01"
+    text = write_private_file(tmp_path / "users.txt", "agv01:secret\n")
+    assert stat.S_IMODE(text.stat().st_mode) == 0o600
