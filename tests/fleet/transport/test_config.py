@@ -201,6 +201,8 @@ def test_a_router_sends_outsiders_data_they_can_drop_and_the_fleet_all_of_it() -
     assert own["overwrite"]["congestion_control"] == "block" and own["zids"] == fleet
     assert outsiders["flows"] == own["flows"] == ["egress"]
     assert outsiders["messages"] == own["messages"] == ["put", "delete"]
+    assert config_get(
+        config, "transport/link/tx/queue/congestion_control/drop/wait_before_drop") == 1000
     assert config_get(make_config(zid=fleet[0]), "id") == fleet[0]
 
 
