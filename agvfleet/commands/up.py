@@ -226,7 +226,12 @@ class _Wiring:
         self.passwords = {name: secrets.token_urlsafe(24) for name in self.users}
 
     def router(self) -> list[str]:
-        """The router's arguments."""
+        """The router's arguments; writes every process's file too."""
+        for name in self.users:
+            credentials = (Credentials(self.users[name], self.passwords[name]) if self.secure
+                           else None)
+            write_config_file(self.client_file(name), config_dict(
+                connect=[self.endpoint], zid=self.zids[name], credentials=credentials))
         document = config_dict(mode="router", listen=[self.endpoint],
                                fleet_zids=list(self.zids.values()))
         if self.secure:
@@ -246,14 +251,8 @@ class _Wiring:
         return ["--config", str(self.client_file(name))]
 
     def client_file(self, name: str) -> Path:
-        """The configuration file of the fleet process ``name`` (written on first use)."""
-        path = self.folder / f"{name}.json5"
-        if not path.is_file():
-            credentials = (Credentials(self.users[name], self.passwords[name]) if self.secure
-                           else None)
-            write_config_file(path, config_dict(connect=[self.endpoint], zid=self.zids[name],
-                                                credentials=credentials))
-        return path
+        """The configuration file of the fleet process ``name``."""
+        return self.folder / f"{name}.json5"
 
 
 def _run_fleet(args: argparse.Namespace, site: str, endpoint: str, store: Path, report: Path,

@@ -20,8 +20,8 @@ DURATION = "300s"
 AGVS = "4"
 # Bound of one run of up, s: a few minutes of processes on a loaded 2-core box.
 RUN_BOUND_S = 600.0
-# Bound of an outsider's connection and first message, s (up starts the router first).
-OUTSIDER_BOUND_S = 180.0
+# Bound of an outsider's connection, s (up starts the router first, on a loaded box slowly).
+OUTSIDER_BOUND_S = 300.0
 # What differs between two runs of one lockstep simulation: the wall clock only.
 WALL_FIELDS = ("wall_seconds", "real_time_factor")
 
@@ -49,9 +49,11 @@ def test_slow_and_hung_outsiders_change_nothing_in_the_fleet(procs: ProcessPool)
     outsiders = [procs.start_python("outsider", "tests.integration.outsider", "--connect",
                                     watched, "--mode", mode) for mode in ("slow", "hung")]
     for outsider in outsiders:
-        outsider.wait_for_log(r"first message on uagv/v2/", timeout_s=OUTSIDER_BOUND_S)
+        outsider.wait_for_log(r"ready: outsider", timeout_s=OUTSIDER_BOUND_S)
     expected, got = _kpis(alone), _kpis(beside)
     assert expected["jobs_completed"] >= 1 and expected["accounted"] is True
     assert got == expected
     # both were there to the end, taking messages (the hung one stuck in its first)
-    assert all(outsider.running for outsider in outsiders), procs.report()
+    for outsider in outsiders:
+        assert outsider.running and "first message on uagv/v2/" in outsider.log_text(), \
+            outsider.describe()
