@@ -22,6 +22,7 @@ from fleet.protocol import (
     Subtopic,
     Waypoint,
     agv_topic,
+    agv_topic_pattern,
     build_order,
     site_timestamp,
 )
@@ -40,8 +41,10 @@ SITE = "printing-factory"
 DURATION = "300s"
 # Bound of the run, s: minutes of processes on a loaded 2-core box.
 RUN_BOUND_S = 600.0
-# Bound of a session's opening and of the first messages, s.
+# Bound of a session's opening once the router serves, s.
 PROMPT_S = 10.0
+# Bound of the router's start (up prints the folder just before it starts it), s.
+ROUTER_BOUND_S = 120.0
 INTRUDER_ORDER = "order-from-an-intruder"
 
 
@@ -53,7 +56,7 @@ def _login(folder: Path, name: str) -> Credentials:
 
 
 class Orders:
-    """The orderIds of every order seen on one AGV's order topic."""
+    """The orderIds of every order seen on the AGVs' order topics."""
 
     def __init__(self) -> None:
         self.lock = threading.Lock()
@@ -86,46 +89,52 @@ def test_a_secure_fleet_runs_and_lets_no_one_else_command_it(procs: ProcessPool)
     found = up.wait_for_log(r"secure: each process's user and password in (\S+)",
                             timeout_s=RUN_BOUND_S)
     folder = Path(found.group(1))
-    up.wait_for_log(r"world in lockstep", timeout_s=RUN_BOUND_S)
-    files = sorted(folder.iterdir())
-    assert {f.name for f in files} >= {"router.json5", "zenoh-users.txt", "dispatcher.json5",
-                                       "world.json5", "agent-agv01.json5", "up.json5"}
-    assert all(stat.S_IMODE(f.stat().st_mode) == 0o600 for f in files), files
-
-    with pytest.raises(ConnectError, match="refused the session; it may require a user and "
-                                           "password"):
-        _open_and_close(make_config(connect=[endpoint], connect_timeout_s=PROMPT_S))
-    stolen = _login(folder, "agent-agv02")
-    wrong = Credentials(stolen.user, stolen.password + "x")
-    with pytest.raises(AuthenticationError, match=re.escape(
-            "refused the session for user 'agv02'; check the user name and password")):
-        _open_and_close(make_config(connect=[endpoint], credentials=wrong,
-                                    connect_timeout_s=PROMPT_S))
-
-    agv01_orders = Orders()
-    peer_views = threading.Event()
+    orders = Orders()
+    # the viewer's login (up's own) sees every order the AGVs get, from the first on
     viewer = make_config(connect=[endpoint], credentials=_login(folder, "up"),
-                         connect_timeout_s=PROMPT_S)
-    intruder = make_config(connect=[endpoint], credentials=stolen, connect_timeout_s=PROMPT_S)
-    with open_session(viewer) as watch, open_session(intruder) as agv02:
-        wait_for_router(watch, timeout_s=PROMPT_S)
-        wait_for_router(agv02, timeout_s=PROMPT_S)
-        order_key = agv_topic("agvfleet", "agv01", Subtopic.ORDER)
-        watch.declare_subscriber(order_key, agv01_orders.on_sample)
-        # the intruder's session is live: it reads what an agent may read
-        agv02.declare_subscriber(agv_topic("agvfleet", "agv01", Subtopic.VISUALIZATION),
-                                 lambda sample: peer_views.set())
-        assert peer_views.wait(PROMPT_S * 6), "agv02's session got no visualization"
-        headers = HeaderCounter()
-        for _ in range(5):
-            header = headers.header("agvfleet", "agv01", Subtopic.ORDER, site_timestamp(0.0))
-            order = build_order(header, order_id=INTRUDER_ORDER, map_id=SITE,
-                                waypoints=[Waypoint("n1", 1.0, 1.0), Waypoint("n2", 2.0, 1.0)])
-            agv02.put(order_key, order.to_json(),
-                      congestion_control=zenoh.CongestionControl.BLOCK)
+                         connect_timeout_s=ROUTER_BOUND_S)
+    intruder = make_config(connect=[endpoint], credentials=_login(folder, "agent-agv02"),
+                           connect_timeout_s=PROMPT_S)
+    with open_session(viewer) as watch:
+        wait_for_router(watch, timeout_s=ROUTER_BOUND_S)
+        watch.declare_subscriber(agv_topic_pattern(Subtopic.ORDER), orders.on_sample)
+        up.wait_for_log(r"world in lockstep", timeout_s=RUN_BOUND_S)
+        files = sorted(folder.iterdir())
+        assert {f.name for f in files} >= {
+            "router.json5", "zenoh-users.txt", "dispatcher.json5", "world.json5",
+            "agent-agv01.json5", "up.json5"}
+        assert all(stat.S_IMODE(f.stat().st_mode) == 0o600 for f in files), files
+
+        with pytest.raises(ConnectError, match="refused the session; it may require a user "
+                                               "and password"):
+            _open_and_close(make_config(connect=[endpoint], connect_timeout_s=PROMPT_S))
+        stolen = _login(folder, "agent-agv02")
+        wrong = Credentials(stolen.user, stolen.password + "x")
+        with pytest.raises(AuthenticationError, match=re.escape(
+                "refused the session for user 'agv02'; check the user name and password")):
+            _open_and_close(make_config(connect=[endpoint], credentials=wrong,
+                                        connect_timeout_s=PROMPT_S))
+
+        peer_views = threading.Event()
+        with open_session(intruder) as agv02:
+            wait_for_router(agv02, timeout_s=PROMPT_S)
+            # the intruder's session is live: it reads what an agent may read
+            agv02.declare_subscriber(agv_topic("agvfleet", "agv01", Subtopic.VISUALIZATION),
+                                     lambda sample: peer_views.set())
+            assert peer_views.wait(RUN_BOUND_S), "agv02's session got no visualization"
+            headers = HeaderCounter()
+            order_key = agv_topic("agvfleet", "agv01", Subtopic.ORDER)
+            for _ in range(5):
+                header = headers.header("agvfleet", "agv01", Subtopic.ORDER,
+                                        site_timestamp(0.0))
+                order = build_order(header, order_id=INTRUDER_ORDER, map_id=SITE,
+                                    waypoints=[Waypoint("n1", 1.0, 1.0),
+                                               Waypoint("n2", 2.0, 1.0)])
+                agv02.put(order_key, order.to_json(),
+                          congestion_control=zenoh.CongestionControl.BLOCK)
         kpis = _kpis(up)
     assert kpis["jobs_completed"] >= 1 and kpis["accounted"] is True
-    with agv01_orders.lock:
-        seen = list(agv01_orders.ids)
+    with orders.lock:
+        seen = list(orders.ids)
     # the dispatcher's orders came through; the intruder's never did
     assert seen and INTRUDER_ORDER not in seen, seen
