@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import re
 import stat
+import subprocess
 import threading
 from pathlib import Path
 from typing import Any
@@ -34,7 +35,7 @@ from fleet.transport import (
     open_session,
     wait_for_router,
 )
-from tests.integration.procs import ManagedProcess, ProcessPool, free_port
+from tests.integration.procs import ROOT, ManagedProcess, ProcessPool, free_port
 
 SITE = "printing-factory"
 # Site time of the run: long enough for the dispatcher to send orders and jobs to be done.
@@ -138,3 +139,13 @@ def test_a_secure_fleet_runs_and_lets_no_one_else_command_it(procs: ProcessPool)
         seen = list(orders.ids)
     # the dispatcher's orders came through; the intruder's never did
     assert seen and INTRUDER_ORDER not in seen, seen
+
+
+def test_secure_with_vendor_agvs_is_refused_in_one_line(tmp_path: Path) -> None:
+    done = subprocess.run([*AGVFLEET, "up", SITE, "--vendor", "1", "--secure",
+                           "--log-dir", str(tmp_path / "logs")], cwd=ROOT,
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 1
+    (line,) = done.stderr.strip().splitlines()
+    assert line.startswith("agvfleet up: --secure is for the zenoh fleet")
+    assert not (tmp_path / "logs").exists()  # nothing was started
