@@ -45,6 +45,9 @@ def _kpis(run: ManagedProcess) -> dict[str, Any]:
 def test_slow_and_hung_outsiders_change_nothing_in_the_fleet(procs: ProcessPool) -> None:
     watched = f"tcp/127.0.0.1:{free_port()}"
     alone = _up(procs, "up-alone", f"tcp/127.0.0.1:{free_port()}")
+    # one fleet's start-up at a time (eight planners warming up at once on two cores can
+    # outlast up's bound on an agent's start); the two simulations then run side by side
+    alone.wait_for_log(r"world in lockstep", timeout_s=RUN_BOUND_S)
     beside = _up(procs, "up-watched", watched)
     outsiders = [procs.start_python("outsider", "tests.integration.outsider", "--connect",
                                     watched, "--mode", mode) for mode in ("slow", "hung")]
