@@ -24,11 +24,13 @@ import argparse
 import json
 import logging
 import math
+import secrets
 import shutil
 import sys
 import tempfile
 import threading
 import time
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, TextIO
 
@@ -45,7 +47,17 @@ from fleet.runtime.process import node_session, stop_on_signals
 from fleet.runtime.simwire import SimClock, clock_key
 from fleet.runtime.tokens import TokenTracker
 from fleet.site import Site, load_site
-from fleet.transport import check_endpoints, subscribe_json
+from fleet.transport import (
+    Credentials,
+    SiteRoster,
+    check_endpoints,
+    config_dict,
+    new_zid,
+    site_access_control,
+    subscribe_json,
+    write_config_file,
+    write_private_file,
+)
 
 __all__ = ["register", "run"]
 
@@ -96,6 +108,11 @@ def register(sub: Any) -> None:
     p.add_argument("--log-dir", type=Path, default=None,
                    help="keep every process's log here (default: a temporary folder, "
                         "removed at the end unless something failed)")
+    p.add_argument("--secure", action="store_true",
+                   help="a router that asks every process for its own user name and password "
+                        "(written to files only their owner can read in the run's folder) "
+                        "and lets each do only its part: only the dispatcher commands AGVs, "
+                        "each agent speaks only for its own AGV; no outside client gets in")
     p.add_argument("--json", action="store_true", help="print the KPIs as one JSON object")
     p.set_defaults(func=run)
 
@@ -147,6 +164,9 @@ def _check(args: argparse.Namespace, site: Site) -> None:
             router_address(args.endpoint)
         except ValueError as exc:
             raise UserError(f"--dispatcher-latency: {exc}") from None
+    if args.secure and args.vendor:
+        raise UserError("--secure is for the zenoh fleet; the MQTT run of --vendor has its "
+                        "own broker users (see deploy/mosquitto)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -189,10 +209,76 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+# The VDA 5050 manufacturer of the agents' topics (the agent's and dispatcher's default).
+_MANUFACTURER = "agvfleet"
+
+
+class _Wiring:
+    """The zenoh configuration file of every process of one run, in ``folder`` (mode 0600).
+
+    Each fleet process gets a zenoh id of its own, and the router's configuration names
+    them all: data toward any other session (an outside monitor, a frozen viewer) goes with
+    congestion control DROP, so that a slow outsider cannot hold up the lockstep
+    (:func:`fleet.transport.outsider_qos`).
+
+    ``via``: processes that reach the router another way (the dispatcher through the
+    latency proxy of ``--dispatcher-latency``) and that way.
+
+    ``secure``: each process also gets a user name (the agent's is its serial number) and a
+    random password, and the router a dictionary of them and the site's access control
+    (:func:`fleet.transport.site_access_control`, with the world's role): a session without
+    a listed user is refused.
+    """
+
+    def __init__(self, folder: Path, endpoint: str, *, site: str, serials: list[str],
+                 secure: bool, via: Mapping[str, str] | None = None) -> None:
+        self.folder = folder
+        self.endpoint = endpoint
+        self.via = dict(via or {})   # process name -> the endpoint it connects to instead
+        self.site = site
+        self.serials = serials
+        self.secure = secure
+        # process name -> user name
+        self.users = {"dispatcher": "dispatcher", "world": "world", "up": "up",
+                      **{f"agent-{s}": s for s in serials}}
+        self.zids = {name: new_zid() for name in self.users}
+        self.passwords = {name: secrets.token_urlsafe(24) for name in self.users}
+
+    def router(self) -> list[str]:
+        """The router's arguments; writes every process's file too."""
+        for name in self.users:
+            credentials = (Credentials(self.users[name], self.passwords[name]) if self.secure
+                           else None)
+            write_config_file(self.client_file(name), config_dict(
+                connect=[self.via.get(name, self.endpoint)], zid=self.zids[name],
+                credentials=credentials))
+        document = config_dict(mode="router", listen=[self.endpoint],
+                               fleet_zids=list(self.zids.values()))
+        if self.secure:
+            users = write_private_file(self.folder / "zenoh-users.txt", "".join(
+                f"{self.users[n]}:{self.passwords[n]}\n" for n in self.users))
+            roster = SiteRoster(site=self.site, manufacturer=_MANUFACTURER,
+                                agents=tuple(self.serials), dispatchers=("dispatcher",),
+                                operators=(), viewers=("up",), worlds=("world",))
+            document = config_dict(mode="router", listen=[self.endpoint],
+                                   fleet_zids=list(self.zids.values()), users_file=users,
+                                   access_control=site_access_control(roster))
+        path = write_config_file(self.folder / "router.json5", document)
+        return ["--config", str(path)]
+
+    def client(self, name: str) -> list[str]:
+        """The connection arguments of the fleet process ``name``."""
+        return ["--config", str(self.client_file(name))]
+
+    def client_file(self, name: str) -> Path:
+        """The configuration file of the fleet process ``name``."""
+        return self.folder / f"{name}.json5"
+
+
 def _run_fleet(args: argparse.Namespace, site: str, endpoint: str, store: Path, report: Path,
                launcher: Launcher, stop: threading.Event, err: TextIO) -> dict[str, Any] | None:
     if not args.dispatcher_latency:
-        return _start_fleet(args, site, endpoint, endpoint, store, report, launcher, stop, err)
+        return _start_fleet(args, site, endpoint, None, store, report, launcher, stop, err)
     with TcpProxy(router_address(endpoint), latency_s=args.dispatcher_latency) as proxy:
         print(f"[up] the dispatcher connects through {proxy.endpoint}, "
               f"{format_duration(args.dispatcher_latency)} each way", file=err)
@@ -200,33 +286,40 @@ def _run_fleet(args: argparse.Namespace, site: str, endpoint: str, store: Path, 
                             stop, err)
 
 
-def _start_fleet(args: argparse.Namespace, site: str, endpoint: str, dispatcher_endpoint: str,
-                 store: Path, report: Path, launcher: Launcher, stop: threading.Event,
+def _start_fleet(args: argparse.Namespace, site: str, endpoint: str,
+                 dispatcher_endpoint: str | None, store: Path, report: Path,
+                 launcher: Launcher, stop: threading.Event,
                  err: TextIO) -> dict[str, Any] | None:
-    connect = ["--connect", endpoint]
+    serials = [a.id for a in load_site(args.site).agvs[:args.agvs]]
+    # the run's scratch folder (the report's): removed with it at the end
+    wiring = _Wiring(report.parent / "zenoh", endpoint, site=site, serials=serials,
+                     secure=args.secure,
+                     via={"dispatcher": dispatcher_endpoint} if dispatcher_endpoint else {})
     print(f"[up] router on {endpoint}; logs in {launcher.log_dir}", file=err)
-    launcher.start("router", ["router", "--listen", endpoint], ready=r"ready: zenoh router",
+    if args.secure:
+        print(f"[up] secure: each process's user and password in {wiring.folder}", file=err)
+    launcher.start("router", ["router", *wiring.router()], ready=r"ready: zenoh router",
                    ready_timeout_s=_READY_S)
     fleet = ["--agvs", str(args.agvs), *(["--no-coordination"] if args.no_coordination
                                           else [])]
     launcher.start("dispatcher", ["dispatcher", args.site, "--clock", "sim", "--store",
                                   str(store), "--policy", args.policy, *fleet,
-                                  "--connect", dispatcher_endpoint],
+                                  *wiring.client("dispatcher")],
                    ready=r"ready: dispatcher", ready_timeout_s=_READY_S)
-    serials = [a.id for a in load_site(args.site).agvs[:args.agvs]]
     agents = [launcher.start(f"agent-{s}", ["agent", "--serial", s, "--site", args.site,
-                                            *fleet, *connect]) for s in serials]
+                                            *fleet, *wiring.client(f"agent-{s}")])
+              for s in serials]
     for agent in agents:
         agent.wait_ready(r"ready: agent", timeout_s=_READY_S)
     world = launcher.start("world", [
         "world", args.site, *fleet, "--seed", str(args.seed), "--mode", args.mode,
         "--speedup", str(args.speedup), "--duration", str(args.duration),
-        "--policy", args.policy, "--report", str(report), *connect])
+        "--policy", args.policy, "--report", str(report), *wiring.client("world")])
     # once ready it stops on SIGTERM with its KPIs; before that a signal would just kill it
     world.wait_ready(r"ready: world", timeout_s=_READY_S)
     print(f"[up] {len(agents)} agents, world in {args.mode}; running "
           f"{format_duration(args.duration)} of site time", file=err)
-    finished = _watch(site, endpoint, launcher, world, len(agents), stop, err)
+    finished = _watch(site, wiring.client_file("up"), launcher, world, len(agents), stop, err)
     if not finished:
         world.stop()
     status = world.popen.wait(60)
@@ -244,12 +337,12 @@ def _start_fleet(args: argparse.Namespace, site: str, endpoint: str, dispatcher_
     return kpis
 
 
-def _watch(site: str, endpoint: str, launcher: Launcher, world: Launched, agents: int,
+def _watch(site: str, config: Path, launcher: Launcher, world: Launched, agents: int,
            stop: threading.Event, err: TextIO) -> bool:
     """Print the live summary until the world exits (True) or a stop is asked (False); a
     process that dies meanwhile stops the run."""
     summary = _Summary()
-    with node_session(connect=[endpoint], config_file=None, name="up") as session, \
+    with node_session(connect=None, config_file=str(config), name="up") as session, \
             subscribe_json(session, clock_key(site), SimClock, summary.on_clock, name="up"), \
             subscribe_json(session, jobs_status_pattern(site), JobStatus, summary.on_job,
                            name="up"), \
