@@ -119,7 +119,8 @@ class FleetLedger:
             jobs_cancelled=by_state.get("CANCELLED", 0),
             jobs_in_recovery=by_state.get("RECOVERY", 0),
             backlog=sum(open_states.values()), backlog_by_state=open_states,
-            completed_per_hour=by_state.get("DONE", 0) / (end / 3600.0),
+            # a world stopped at tick 0 has done nothing in no time: 0 per hour
+            completed_per_hour=by_state.get("DONE", 0) / (end / 3600.0) if end > 0 else 0.0,
             lead_time_mean_s=float(summary["lead_mean"]),  # type: ignore[arg-type]
             lead_time_p95_s=float(summary["lead_p95"]),  # type: ignore[arg-type]
             late_jobs=int(summary["late"]),  # type: ignore[call-overload]

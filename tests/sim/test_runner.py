@@ -69,3 +69,13 @@ def test_sim_command_refuses_bad_input_in_one_line(args: list[str], message: str
                          capture_output=True, text=True, timeout=120)
     assert out.returncode == 1
     assert message in out.stderr and "Traceback" not in out.stderr
+
+
+def test_the_kpis_of_a_run_stopped_at_tick_0_are_zeros_not_a_crash() -> None:
+    runner = FleetRunner(load_site("printing-factory"), RunConfig(agvs=2, hours=SHORT, seed=1))
+    try:
+        runner.world.reset(1)
+        k = runner._kpis(end=0.0, wall=0.0)          # a world stopped before its first step
+    finally:
+        runner.close()
+    assert k.completed_per_hour == 0.0 and k.jobs_completed == 0 and k.sim_seconds == 0.0
