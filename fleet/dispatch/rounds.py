@@ -50,7 +50,11 @@ def run_round(fs: FleetState, now: float) -> None:
     jobs += [fs.store.get(job_id) for job_id in pending]
     if fs.config.one_per_station:
         jobs = one_per_station(fs, jobs, pending)
-    snapshots = [s for r in fs.agvs.values() if (s := snapshot(fs, r, now)) is not None]
+    # one query for the round, not one per AGV: the AGVs a job in RECOVERY holds
+    held = frozenset(j.assigned_agv for j in fs.store.by_state(JobState.RECOVERY)
+                     if j.assigned_agv is not None)
+    snapshots = [s for r in fs.agvs.values()
+                 if (s := snapshot(fs, r, now, held=held)) is not None]
     if not jobs or not snapshots:
         return
     open_jobs = [OpenJob.from_job(j, fs.cells) for j in jobs]
@@ -138,11 +142,13 @@ def urgency(job: Job) -> tuple[int, float, str]:
     return (-job.priority, job.release_time, job.id)
 
 
-def snapshot(fs: FleetState, record: AgvRecord, now: float) -> AgvSnapshot | None:
+def snapshot(fs: FleetState, record: AgvRecord, now: float, *,
+             held: frozenset[str] | None = None) -> AgvSnapshot | None:
     """The AGV as a round sees it, or None if it cannot take a job: idle or parking (free
     now, unless it needs a charge first), or carrying a load and able to reach its drop-off
     with charge to spare (free there after the drop). A paused AGV, one out of service, or
-    one held after rejecting an order takes none."""
+    one held after rejecting an order takes none; nor does one that a job in RECOVERY
+    holds (``held``: those AGVs, as the caller read them from the store; None: look)."""
     if (record.pose is None or record.paused or record.out_of_service
             or now < record.refused_until):
         return None
@@ -150,7 +156,8 @@ def snapshot(fs: FleetState, record: AgvRecord, now: float) -> AgvSnapshot | Non
     if record.mode in (AgvMode.IDLE, AgvMode.PARKING):
         if record.pending_job_id is None and fs.energy.needs_charge(record.energy_wh):
             return None
-        if recovery_hold(fs, record.id) is not None:
+        if (record.id in held if held is not None
+                else recovery_hold(fs, record.id) is not None):
             return None                 # its last load's fate is not known yet
         return AgvSnapshot(record.id, fs.cell(*record.pose[:2]), record.energy_wh, cap,
                            available_at=now)

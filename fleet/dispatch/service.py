@@ -25,7 +25,9 @@ One :class:`DispatcherService` wraps one transport-free
 
 zenoh calls back on its own threads; here every callback only parses and puts an item on
 one queue, and one worker (the thread that calls :meth:`run`) owns the Dispatcher and its
-SQLite store. Queries wait (bounded) for the worker's answer.
+SQLite store. Queries wait (bounded) for the worker's answer: their work goes ahead of the
+states queued (a lane of its own, in arrival order), so that a submission is not served
+behind a second of 1000 AGV states and its round follows it at once.
 
 Example::
 
@@ -254,6 +256,9 @@ class DispatcherService:
         self.config = config
         self.name = config.name
         self._queue: queue.SimpleQueue[tuple[str, Any]] = queue.SimpleQueue()
+        # the work of queries waiting for their answer, done before the next queued item
+        self._asked: queue.SimpleQueue[tuple[Callable[[], Any], Future[Any]]] = \
+            queue.SimpleQueue()
         self._known = frozenset(dispatcher.agv_ids)
         self._link = RouterLink(session)
         self._tokens: TokenTracker | None = None
@@ -341,9 +346,11 @@ class DispatcherService:
             "state": self._on_state, "connection": self._on_connection,
             "token": self._on_token, "clock": self._on_clock, "stepped": self._on_stepped,
             "call": self._on_call, "lease": self._on_lease, "waits": self._on_waits,
+            "asked": lambda _: self._answer_asked(),
         }
         last_chores = 0.0
         while not stop.is_set():
+            self._answer_asked()
             try:
                 kind, item = self._queue.get(timeout=_CHORES_S)
             except queue.Empty:
@@ -370,10 +377,22 @@ class DispatcherService:
         return self.clock.kind == "wall" or self.clock.mode == "realtime"
 
     def _call(self, fn: Callable[[], T]) -> T:
-        """Run ``fn`` on the worker and wait for its result (from a zenoh thread)."""
+        """Run ``fn`` on the worker, ahead of the queued states, and wait for its result
+        (from a zenoh thread)."""
         future: Future[T] = Future()
-        self._put("call", (fn, future))
+        self._asked.put((fn, future))
+        self._put("asked", None)              # wakes an idle worker; a busy one looks first
         return future.result(timeout=self.config.query_timeout_s)
+
+    def _answer_asked(self) -> None:
+        """Do the work of every query waiting, in arrival order."""
+        while True:
+            try:
+                item = self._asked.get_nowait()
+            except queue.Empty:
+                return
+            self._on_call(item)
+            self._publish_job_changes()
 
     def _on_call(self, item: tuple[Callable[[], Any], Future[Any]]) -> None:
         fn, future = item
