@@ -84,6 +84,7 @@ class AgvRecord:
     no_route_since: float | None = None    # our order's agent has reported no route since
     refuge_sent_at: float = -math.inf      # when we last sent it to a refuge for no route
     paused: bool = False                   # an operator paused it (startPause sent)
+    reported_paused: bool | None = None    # its last state's paused (None: not said)
     out_of_service: bool = False           # an operator took it out: no jobs, parked
     # the operators' commands, newest last: (site time s, command, by, reason)
     commands: list[tuple[float, str, str, str | None]] = field(default_factory=list)

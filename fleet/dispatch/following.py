@@ -79,6 +79,7 @@ def absorb(fs: FleetState, record: AgvRecord, state: State, at: float) -> None:
     record.agent_free = agent_is_free(state)
     record.last_state_at = at
     record.errors = tuple(e.error_type for e in state.errors)
+    record.reported_paused = state.paused
     if record.order_id and state.order_id == record.order_id and _NO_ROUTE in record.errors:
         if record.no_route_since is None:
             record.no_route_since = at

@@ -74,7 +74,9 @@ class AgvStatus(ApiModel):
     (its liveliness token went away) or ``unknown`` (no state since the start). x, y (m),
     theta (rad): its last pose, None before the first state. battery_percent: the
     dispatcher's estimate, 0..100. job_id: the job of its running order; order_id: the
-    order last sent to it. last_state_at: site time (s) of its last state.
+    order last sent to it. last_state_at: site time (s) of its last state. paused: an
+    operator asked it to pause (and not to resume since); reported_paused: what its last
+    state said (VDA 5050 ``paused``), None if it said nothing.
     """
 
     message_type = "AgvStatus"
@@ -90,6 +92,7 @@ class AgvStatus(ApiModel):
     driving: bool = False
     loaded: bool = False
     paused: bool = False
+    reported_paused: bool | None = None
     out_of_service: bool = False
     stuck: bool = False
     errors: tuple[str, ...] = ()
