@@ -13,11 +13,15 @@ route                                      role      what
 ``POST /jobs``                             operator  submit (``Idempotency-Key`` header)
 ``GET  /jobs/{id}``                        viewer    one job
 ``POST /jobs/{id}/cancel``                 operator  cancel a job not yet picked up
+``POST /jobs/{id}/recover``                operator  decide a job in RECOVERY: delivered,
+                                                     returned or lost
 ``GET  /agvs``, ``GET /agvs/{serial}``     viewer    every AGV, one AGV
+``GET  /paths``                            viewer    each AGV's order path: base, horizon
 ``POST /agvs/{serial}/{command}``          operator  pause, resume, out-of-service,
                                                      in-service, charge
 ``GET  /kpis``                             viewer    the running shift's figures
-``GET  /events``                           viewer    server-sent events: job, agvs, alert
+``GET  /events``                           viewer    server-sent events: job, agvs, path,
+                                                     alert
 ``GET  /whoami``                           viewer    the token's name and role
 ``POST /admin/tokens/reload``              admin     read the token file again
 =========================================  ========  ====================================
@@ -26,8 +30,8 @@ route                                      role      what
 OpenAPI document, ``/healthz`` a liveness probe; these three need no token.
 
 Errors are ``application/problem+json`` (:class:`~fleet.api.models.Problem`) with a stable
-``code``: the dispatcher's (``unknown_station``, ``not_cancellable``, ``unknown_agv``,
-``command_refused``...) and the API's own (``unauthorized`` 401, ``forbidden`` 403,
+``code``: the dispatcher's (``unknown_station``, ``not_cancellable``, ``not_in_recovery``,
+``unknown_agv``, ``command_refused``...) and the API's own (``unauthorized`` 401, ``forbidden`` 403,
 ``not_found`` 404, ``invalid_message`` 422, ``payload_too_large`` 413, ``busy`` and
 ``dispatcher_unavailable`` 503). A refused request changes nothing.
 """
@@ -64,8 +68,10 @@ from fleet.api.models import (
     JobIn,
     JobOut,
     JobPage,
+    JobRecoverIn,
     JobSubmitted,
     Kpis,
+    PathOut,
     Problem,
     SiteOut,
     agv_out,
@@ -82,16 +88,24 @@ from fleet.protocol import (
     JobCancelReply,
     JobList,
     JobListReply,
+    JobRecover,
+    JobRecoverReply,
     JobStatusReply,
     JobSubmit,
     JobSubmitReply,
     job_key,
     jobs_cancel_key,
     jobs_list_key,
+    jobs_recover_key,
     jobs_submit_key,
 )
-from fleet.protocol.agvs_api import AgvCommand, AgvCommandKind, AgvCommandReply
-from fleet.protocol.topics import agvs_command_key
+from fleet.protocol.agvs_api import (
+    AgvCommand,
+    AgvCommandKind,
+    AgvCommandReply,
+    AgvStatus,
+)
+from fleet.protocol.topics import RESERVED_JOB_WORDS, agvs_command_key
 from fleet.protocol.wire import describe_validation_error
 from fleet.runtime.simwire import DispatcherReport, DispatcherReportRequest, report_key
 from fleet.site import Site
@@ -107,8 +121,8 @@ PROBLEM_JSON = "application/problem+json"
 _STATUS_OF = {
     "invalid_job": 422, "unknown_station": 422, "unreachable_station": 422,
     "no_capable_agv": 422, "client_id_conflict": 409, "unknown_job": 404,
-    "not_cancellable": 409, "invalid_message": 422, "illegal_transition": 409,
-    "internal_error": 500, "unknown_agv": 404, "command_refused": 409,
+    "not_cancellable": 409, "not_in_recovery": 409, "invalid_message": 422,
+    "illegal_transition": 409, "internal_error": 500, "unknown_agv": 404, "command_refused": 409,
 }
 _TITLES = {400: "Bad Request", 401: "Unauthorized", 403: "Forbidden", 404: "Not Found",
            405: "Method Not Allowed", 409: "Conflict", 413: "Content Too Large",
@@ -163,6 +177,9 @@ _COMMAND_OF = {
     AgvAction.OUT_OF_SERVICE: AgvCommandKind.OUT_OF_SERVICE,
     AgvAction.IN_SERVICE: AgvCommandKind.IN_SERVICE, AgvAction.CHARGE: AgvCommandKind.CHARGE,
 }
+
+# Events sent to one client in one write at most.
+_EVENTS_PER_WRITE = 64
 
 _PROBLEMS: dict[int | str, dict[str, Any]] = {
     status: {"model": Problem, "content": {PROBLEM_JSON: {}}, "description": _TITLES[status]}
@@ -273,6 +290,11 @@ SerialPath = Annotated[str, Path(min_length=1, max_length=128)]
 
 
 # --------------------------------------------------------------------- the app
+def _paused(agv: AgvStatus) -> bool:
+    """Whether the AGV is paused as it reports it (as asked, if it reports nothing)."""
+    return agv.paused if agv.reported_paused is None else agv.reported_paused
+
+
 def _map_png(site: Site) -> bytes:
     """The site's map as a PNG: one pixel a cell, blocked cells dark, top row highest y."""
     blocked = np.flipud(site.grid.blocked)
@@ -442,12 +464,18 @@ def build_app(site: Site, link: DispatcherLink, hub: EventHub, tokens: Tokens, *
 
     @app.get(f"{API_PREFIX}/jobs/{{job_id}}", tags=["jobs"], responses=_PROBLEMS)
     def get_job(job_id: JobIdPath, holder: ViewerDep) -> JobOut:
-        """One job."""
-        if job_id in ("submit", "cancel", "list"):
+        """One job: as its latest transition published told it (a few ms behind the
+        dispatcher; at most 10 s, should a publication be lost), else as the dispatcher
+        answers."""
+        if job_id in RESERVED_JOB_WORDS:
             raise ApiProblemError(404, "unknown_job", f"no job {job_id!r}", "job_id")
-        reply: JobStatusReply = ask(job_key(name, job_id), JobStatusReply)
-        assert reply.job is not None
-        return job_out(reply.job, now=now())
+        job = hub.job(job_id)
+        if job is None:
+            reply: JobStatusReply = ask(job_key(name, job_id), JobStatusReply)
+            assert reply.job is not None
+            job = reply.job
+            hub.remember_job(job)
+        return job_out(job, now=now())
 
     @app.post(f"{API_PREFIX}/jobs/{{job_id}}/cancel", tags=["jobs"], responses=_PROBLEMS)
     def cancel_job(job_id: JobIdPath, holder: OperatorDep,
@@ -457,6 +485,25 @@ def build_app(site: Site, link: DispatcherLink, hub: EventHub, tokens: Tokens, *
         reply: JobCancelReply = ask(jobs_cancel_key(name), JobCancelReply,
                                     JobCancel(job_id=job_id, reason=reason))
         assert reply.job is not None
+        hub.remember_job(reply.job)
+        return job_out(reply.job, now=now())
+
+    @app.post(f"{API_PREFIX}/jobs/{{job_id}}/recover", tags=["jobs"], responses=_PROBLEMS)
+    def recover_job(job_id: JobIdPath, body: JobRecoverIn, holder: OperatorDep) -> JobOut:
+        """The operator's way out of RECOVERY: what was found of the job's load decides its
+        end (``delivered`` DONE, ``returned`` CANCELLED, ``lost`` FAILED); the decision is
+        recorded with the token's name and the note. A job in another state is refused
+        (409 ``not_in_recovery``) and changes nothing."""
+        try:
+            request = JobRecover(job_id=job_id, outcome=body.outcome, by=holder.name,
+                                 note=body.note or None)
+        except ValidationError as exc:
+            where, why = (describe_validation_error(exc) or [("", "invalid decision")])[0]
+            raise ApiProblemError(422, "invalid_message", why, where or None) from None
+        reply: JobRecoverReply = ask(jobs_recover_key(name), JobRecoverReply, request)
+        assert reply.job is not None
+        hub.remember_job(reply.job)
+        log.info("api: %s %s by %s", job_id, body.outcome, holder.name)
         return job_out(reply.job, now=now())
 
     def _fresh() -> None:
@@ -500,6 +547,15 @@ def build_app(site: Site, link: DispatcherLink, hub: EventHub, tokens: Tokens, *
         log.info("api: %s %s by %s", serial, command.value, holder.name)
         return AgvCommandOut(agv=agv_out(reply.agv))
 
+    @app.get(f"{API_PREFIX}/paths", tags=["agvs"], response_model=list[PathOut],
+             responses=_PROBLEMS)
+    def list_paths(holder: ViewerDep) -> list[dict[str, Any]]:
+        """Each AGV's current order path as the dispatcher sent it: the base (released
+        nodes) and the horizon (the nodes not released yet, from the base's last one), as
+        [x, y] points (m). An AGV whose order is done keeps its last path until the next
+        order; its ``order_id`` then differs from the AGV's, or it is ``idle``."""
+        return hub.paths()
+
     @app.get(f"{API_PREFIX}/kpis", tags=["fleet"], responses=_PROBLEMS)
     def kpis(holder: ViewerDep,
              since: Annotated[datetime | None, Query(
@@ -532,8 +588,8 @@ def build_app(site: Site, link: DispatcherLink, hub: EventHub, tokens: Tokens, *
             mean_lead_time_s=round(sum(leads) / len(leads), 1) if leads else None,
             agvs=len(agvs), agvs_online=len(online),
             agvs_working=sum(a.mode == "job" for a in online),
-            agvs_driving=sum(a.driving and not a.paused for a in online),
-            agvs_paused=sum(a.paused for a in agvs),
+            agvs_driving=sum(a.driving and not _paused(a) for a in online),
+            agvs_paused=sum(_paused(a) for a in agvs),
             agvs_out_of_service=sum(a.out_of_service for a in agvs),
             agvs_lost=sum(a.connection == "lost" for a in agvs),
             mean_battery_percent=round(sum(a.battery_percent for a in online) / len(online), 1)
@@ -542,13 +598,15 @@ def build_app(site: Site, link: DispatcherLink, hub: EventHub, tokens: Tokens, *
 
     @app.get(f"{API_PREFIX}/events", tags=["fleet"], responses={
         **_PROBLEMS, 200: {"content": {"text/event-stream": {}},
-                           "description": "server-sent events: job, agvs, alert, dropped"}},
+                           "description": "server-sent events: job, agvs, path, alert, "
+                                          "dropped"}},
              response_class=StreamingResponse)
     async def events(holder: ViewerDep) -> StreamingResponse:
         """Server-sent events: ``agvs`` (every AGV first, then those that changed, at most
-        once a poll period), ``job`` (each transition), ``alert`` (an AGV lost, stuck or in
-        error; a job to RECOVERY or FAILED) and ``dropped`` (events lost by a client too
-        slow to read them)."""
+        once a poll period), ``job`` (each transition), ``path`` (an AGV's order path, as
+        ``GET /paths`` gives it: each one first, then each order or order update sent),
+        ``alert`` (an AGV lost, stuck or in error; a job to RECOVERY or FAILED) and
+        ``dropped`` (events lost by a client too slow to read them)."""
         client = hub.subscribe()
         if client is None:
             raise ApiProblemError(503, "busy", "too many event-stream clients",
@@ -556,19 +614,25 @@ def build_app(site: Site, link: DispatcherLink, hub: EventHub, tokens: Tokens, *
 
         async def stream() -> AsyncIterator[bytes]:
             try:
-                yield b"retry: 2000\n\n"
-                yield hub.snapshot_event().sse()
+                yield b"retry: 2000\n\n" + hub.snapshot()
                 told = 0
+                queue = client.queue
                 while True:
                     try:
-                        event = await asyncio.wait_for(client.queue.get(), timeout=15.0)
+                        event = await asyncio.wait_for(queue.get(), timeout=15.0)
                     except TimeoutError:
                         yield b": keep-alive\n\n"
                         continue
+                    # what else is queued goes in the same write: one wake-up and one send
+                    # per client for a burst of events, not one per event
+                    chunks = [event.sse]
+                    while len(chunks) < _EVENTS_PER_WRITE and not queue.empty():
+                        chunks.append(queue.get_nowait().sse)
                     if client.dropped > told:
                         lost, told = client.dropped - told, client.dropped
-                        yield f"event: dropped\ndata: {json.dumps({'events': lost})}\n\n".encode()
-                    yield event.sse()
+                        chunks.insert(0, f"event: dropped\ndata: {json.dumps({'events': lost})}"
+                                      "\n\n".encode())
+                    yield b"".join(chunks)
             finally:
                 hub.unsubscribe(client)
 

@@ -11,8 +11,24 @@ dispatcher's worker.
 ``agv_period_s`` (however many clients listen, so the rate at the dispatcher is bounded)
 of which only the AGVs that changed (more than the time of their last state) are sent,
 and alerts it derives from them (an AGV lost, stuck, with a new error; a job to RECOVERY
-or FAILED). Each client has a queue of at most ``client_queue`` events; a client that
-falls behind loses its oldest events (and is told how many), never slows the others.
+or FAILED). Each event is serialised once, into the bytes every client is sent. Each
+client has a queue of at most ``client_queue`` events; a client that falls behind loses
+its oldest events (and is told how many), never slows the others.
+
+The hub also keeps each AGV's current order path, from the orders the dispatcher sends
+(``uagv/v2/*/{serial}/order``, every manufacturer): the nodes of the base (released) and of
+the horizon, as points (m); each order or order update replaces the AGV's path and is a
+``path`` event (:meth:`EventHub.paths`). Only AGVs of the fleet's AGV list are kept, at
+most ``max_path_points`` points each.
+
+The hub also keeps the latest status of the jobs it heard of (:meth:`EventHub.job`): from
+their transitions as published, and from the dispatcher's replies. ``GET /jobs/{id}`` is
+answered from there while the entry is younger than ``job_fresh_s`` (the newest
+publication renews it): a read lags the dispatcher's store by a publication's way over the
+router, or by ``job_fresh_s`` at most should a publication be lost. At most ``max_jobs``
+are kept (the least recently heard go first). None is answered while the dispatcher's
+liveliness token (``fleet/{site}/dispatcher/alive``) is not live, and they are all
+forgotten when it goes, or when the dispatcher does not answer the AGV-list query.
 
 Wall seconds unless said otherwise.
 """
@@ -25,17 +41,27 @@ import itertools
 import json
 import logging
 import threading
+import time
+from collections import OrderedDict
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, TypeVar
 
 import pydantic
 import zenoh
 
 from fleet.jobs import JobState
-from fleet.protocol import JobStatus, jobs_status_pattern
+from fleet.protocol import (
+    JobStatus,
+    Order,
+    Subtopic,
+    agv_topic_pattern,
+    dispatcher_alive_key,
+    jobs_status_pattern,
+)
 from fleet.protocol.agvs_api import AgvListReply, AgvStatus
 from fleet.protocol.topics import RESERVED_JOB_WORDS, agvs_list_key
+from fleet.runtime.tokens import TokenTracker
 from fleet.transport import JsonSubscriber, QueryError, query_json, subscribe_json
 
 __all__ = ["BusyError", "DispatcherLink", "EventHub", "HubConfig", "UnavailableError"]
@@ -83,24 +109,30 @@ class DispatcherLink:
 @dataclass(frozen=True)
 class HubConfig:
     """agv_period_s: between two AGV-list queries. client_queue: events held per client.
-    max_clients: event-stream clients at once."""
+    max_clients: event-stream clients at once. job_fresh_s: how long a job's status heard
+    is answered without asking the dispatcher. max_jobs: job statuses kept."""
 
     agv_period_s: float = 0.5
     client_queue: int = 256
     max_clients: int = 64
+    job_fresh_s: float = 10.0
+    max_jobs: int = 10_000
+    max_path_points: int = 2_000
 
 
 @dataclass(frozen=True)
 class Event:
-    """One event of the stream: its sequence number, kind and JSON data."""
+    """One event of the stream: its sequence number, kind and JSON data, and the
+    server-sent-event bytes of it (made once, sent to every client)."""
 
     seq: int
-    kind: str          # "job", "agvs", "alert", "dropped"
+    kind: str          # "job", "agvs", "path", "alert", "dropped"
     data: str
+    sse: bytes = field(init=False, repr=False, compare=False)
 
-    def sse(self) -> bytes:
-        """The event as server-sent-event bytes."""
-        return f"id: {self.seq}\nevent: {self.kind}\ndata: {self.data}\n\n".encode()
+    def __post_init__(self) -> None:
+        text = f"id: {self.seq}\nevent: {self.kind}\ndata: {self.data}\n\n"
+        object.__setattr__(self, "sse", text.encode())
 
 
 class _Client:
@@ -135,6 +167,12 @@ class EventHub:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._sub: JsonSubscriber[JobStatus] | None = None
+        self._order_sub: JsonSubscriber[Order] | None = None
+        self._alive_key = dispatcher_alive_key(site)
+        self._dispatcher: TokenTracker | None = None
+        self._paths: dict[str, dict[str, Any]] = {}   # serial -> its order path (JSON-ready)
+        # job id -> (its latest status heard, monotonic s when heard), least recent first
+        self._jobs: OrderedDict[str, tuple[JobStatus, float]] = OrderedDict()
 
     # ----------------------------------------------------------------- lifecycle
     def start(self, loop: asyncio.AbstractEventLoop) -> None:
@@ -142,15 +180,23 @@ class EventHub:
         self._loop = loop
         self._sub = subscribe_json(self.session, jobs_status_pattern(self.site), JobStatus,
                                    self._on_job, name="api")
+        self._order_sub = subscribe_json(self.session, agv_topic_pattern(Subtopic.ORDER), Order,
+                                         self._on_order, name="api")
+        self._dispatcher = TokenTracker(self.session, self._alive_key,
+                                        on_change=self._on_dispatcher).__enter__()
         self._thread = threading.Thread(target=self._poll, name="api-agvs", daemon=True)
         self._thread.start()
 
     def stop(self) -> None:
         """Stop polling and unsubscribe."""
         self._stop.set()
-        if self._sub is not None:
+        for sub in (self._sub, self._order_sub):
+            if sub is not None:
+                with contextlib.suppress(Exception):
+                    sub.undeclare()
+        if self._dispatcher is not None:
             with contextlib.suppress(Exception):
-                self._sub.undeclare()
+                self._dispatcher.__exit__(None, None, None)
         if self._thread is not None:
             self._thread.join(timeout=self.link.timeout_s + 1.0)
 
@@ -195,8 +241,12 @@ class EventHub:
         while not self._stop.is_set():
             try:
                 self.refresh()
-            except (BusyError, UnavailableError) as exc:
+            except BusyError as exc:
                 log.debug("api: no AGV list this period: %s", exc)
+            except UnavailableError as exc:
+                log.debug("api: no AGV list this period: %s", exc)
+                with self._lock:
+                    self._jobs.clear()        # what it published meanwhile may be lost
             self._stop.wait(self.config.agv_period_s)
 
     def _take(self, reply: AgvListReply) -> None:
@@ -220,10 +270,68 @@ class EventHub:
         for alert in alerts:
             self._emit("alert", json.dumps(alert))
 
+    # ----------------------------------------------------------------- the paths
+    def paths(self) -> list[dict[str, Any]]:
+        """Each AGV's current order path (serial, order_id, order_update_id, base and
+        horizon as [x, y] points in m; the horizon starts at the base's last node)."""
+        with self._lock:
+            return list(self._paths.values())
+
+    def _on_order(self, key: str, order: Order) -> None:
+        serial = order.serial_number
+        limit = self.config.max_path_points
+        base = [[n.node_position.x, n.node_position.y] for n in order.nodes
+                if n.released and n.node_position is not None][:limit]
+        horizon = base[-1:] + [[n.node_position.x, n.node_position.y] for n in order.nodes
+                               if not n.released and n.node_position is not None]
+        path = {"serial": serial, "order_id": order.order_id,
+                "order_update_id": order.order_update_id, "base": base,
+                "horizon": horizon[:limit] if len(horizon) > 1 else []}
+        with self._lock:
+            if serial not in self._agvs:
+                return                       # not an AGV of this fleet (or none listed yet)
+            kept = self._paths.get(serial)
+            if (kept is not None and kept["order_id"] == order.order_id
+                    and kept["order_update_id"] > order.order_update_id):
+                return                       # an older update overtaken on the way
+            self._paths[serial] = path
+        self._emit("path", json.dumps(path))
+
     # ------------------------------------------------------------------ the jobs
+    def job(self, job_id: str) -> JobStatus | None:
+        """The latest status heard of a job, if heard within ``job_fresh_s`` (None: ask
+        the dispatcher)."""
+        tracker = self._dispatcher
+        if tracker is None or not tracker.is_alive(self._alive_key):
+            return None
+        with self._lock:
+            entry = self._jobs.get(job_id)
+        if entry is None or time.monotonic() - entry[1] > self.config.job_fresh_s:
+            return None
+        return entry[0]
+
+    def _on_dispatcher(self, key: str, alive: bool) -> None:
+        if not alive:
+            with self._lock:
+                self._jobs.clear()        # what it said may be undone by its restart
+
+    def remember_job(self, job: JobStatus) -> None:
+        """A job's status as the dispatcher told it (a publication or a reply); an older
+        version than the one kept is ignored."""
+        now = time.monotonic()
+        with self._lock:
+            kept = self._jobs.get(job.id)
+            if kept is not None and kept[0].version > job.version:
+                return
+            self._jobs[job.id] = (job, now)
+            self._jobs.move_to_end(job.id)
+            while len(self._jobs) > self.config.max_jobs:
+                self._jobs.popitem(last=False)
+
     def _on_job(self, key: str, job: JobStatus) -> None:
         if key.rsplit("/", 1)[-1] in RESERVED_JOB_WORDS:
             return
+        self.remember_job(job)
         view = self._job_view(job, self.t)
         self._emit("job", json.dumps(view))
         if job.state in (JobState.RECOVERY, JobState.FAILED):
@@ -252,10 +360,14 @@ class EventHub:
         with self._lock:
             return len(self._clients)
 
-    def snapshot_event(self) -> Event:
-        """Every AGV as one ``agvs`` event (what a new client starts with)."""
+    def snapshot(self) -> bytes:
+        """What a new client starts with: every AGV as one ``agvs`` event, then each AGV's
+        order path as a ``path`` event."""
         t, agvs = self.agvs()
-        return Event(0, "agvs", json.dumps({"t": t, "agvs": [self._agv_view(a) for a in agvs]}))
+        events = [Event(0, "agvs", json.dumps({"t": t, "agvs": [self._agv_view(a)
+                                                                for a in agvs]}))]
+        events += [Event(0, "path", json.dumps(path)) for path in self.paths()]
+        return b"".join(e.sse for e in events)
 
     def _emit(self, kind: str, data: str) -> None:
         loop = self._loop

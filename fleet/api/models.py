@@ -20,6 +20,7 @@ from fleet.jobs import JobState
 from fleet.kinds import JobKind, StationKind
 from fleet.protocol import JobStatus
 from fleet.protocol.agvs_api import AgvCommandKind, AgvStatus
+from fleet.protocol.jobs_api import unprintable
 from fleet.protocol.wire import SITE_EPOCH, site_timestamp
 from fleet.site import Site
 
@@ -32,9 +33,11 @@ __all__ = [
     "JobIn",
     "JobOut",
     "JobPage",
+    "JobRecoverIn",
     "JobSubmitted",
     "Kpis",
     "LoadIn",
+    "PathOut",
     "Problem",
     "SiteOut",
     "StationOut",
@@ -169,6 +172,23 @@ class AgvCommandBody(_Body):
     reason: Annotated[str, Field(max_length=500)] | None = None
 
 
+class JobRecoverIn(_Body):
+    """An operator's decision on a job in RECOVERY: what was found of its load
+    (``delivered``: the job is DONE; ``returned``: taken back by hand, CANCELLED; ``lost``:
+    FAILED) and, optionally, what they saw. Who decided is the token's holder."""
+
+    outcome: Literal["delivered", "returned", "lost"]
+    note: Annotated[str, Field(max_length=500)] | None = None
+
+    @field_validator("note")
+    @classmethod
+    def _printable(cls, note: str | None) -> str | None:
+        bad = None if note is None else unprintable(note)
+        if bad is not None:
+            raise ValueError(f"the note holds the control or format character {bad}")
+        return note
+
+
 class CommandOut(_Body):
     """One operator's command carried out on an AGV."""
 
@@ -180,7 +200,10 @@ class CommandOut(_Body):
 
 class AgvOut(_Body):
     """One AGV: pose (m, rad), what the dispatcher has it doing, battery (%), errors, its
-    job and order, its connection, and the latest operators' commands."""
+    job and order, its connection, and the latest operators' commands. ``paused`` is what
+    the AGV reports (VDA 5050 state ``paused``; what was asked if it reports nothing);
+    ``pause_asked`` is what the operators asked, given only while the two differ (a pause
+    on its way, or one the AGV did not carry out)."""
 
     serial: str
     mode: str
@@ -193,6 +216,7 @@ class AgvOut(_Body):
     driving: bool
     loaded: bool
     paused: bool
+    pause_asked: bool | None = None
     out_of_service: bool
     stuck: bool
     errors: list[str]
@@ -211,15 +235,29 @@ class AgvCommandOut(_Body):
 
 def agv_out(agv: AgvStatus) -> AgvOut:
     """The HTTP form of the AGV API's status."""
+    reported = agv.paused if agv.reported_paused is None else agv.reported_paused
     return AgvOut(
         serial=agv.serial, mode=agv.mode, connection=agv.connection, x=agv.x, y=agv.y,
         theta=agv.theta, battery_percent=agv.battery_percent, charging=agv.charging,
-        driving=agv.driving, loaded=agv.loaded, paused=agv.paused,
+        driving=agv.driving, loaded=agv.loaded, paused=reported,
+        pause_asked=None if reported == agv.paused else agv.paused,
         out_of_service=agv.out_of_service, stuck=agv.stuck, errors=list(agv.errors),
         job_id=agv.job_id, pending_job_id=agv.pending_job_id, order_id=agv.order_id,
         last_state_at=None if agv.last_state_at is None else iso(agv.last_state_at),
         commands=[CommandOut(at=iso(c.t), command=c.command, by=c.by, reason=c.reason)
                   for c in agv.commands])
+
+
+class PathOut(_Body):
+    """An AGV's current order path: the order (id and update), the base (the released
+    nodes) and the horizon (from the base's last node on, the nodes not released yet), as
+    [x, y] points in m."""
+
+    serial: str
+    order_id: str
+    order_update_id: int
+    base: list[tuple[float, float]]
+    horizon: list[tuple[float, float]]
 
 
 class StationOut(_Body):

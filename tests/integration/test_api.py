@@ -14,8 +14,12 @@ from typing import Any
 import httpx
 import pytest
 
+from fleet.dispatch.store import JobStore
+from fleet.jobs import JobSpec, JobState
+from fleet.protocol import JobCancel, JobCancelReply, jobs_cancel_key
+from fleet.transport import query_json
 from tests.integration.api_server import TOKENS, ApiServer, start_api
-from tests.integration.fleet import SITE, agvfleet
+from tests.integration.fleet import SITE, agvfleet, client
 from tests.integration.procs import ManagedProcess, ProcessPool
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -271,3 +275,105 @@ def test_the_event_stream_carries_agvs_jobs_and_a_gone_dispatcher_is_503(
         dispatcher.stop()
         _problem(op.get(f"/api/v1/jobs/{job_id}"), 503, "dispatcher_unavailable")
         _problem(op.post("/api/v1/jobs", json=JOB), 503, "dispatcher_unavailable")
+
+
+# ------------------------------------------------------------------ recovery decisions
+def _stored_jobs(path: Path) -> dict[str, str]:
+    """A store file holding two jobs in RECOVERY (their AGV lost with the load on board) and
+    one QUEUED, as a dispatcher finds it when it starts; their ids by role."""
+    store = JobStore(path)
+    try:
+        ids = {}
+        for role, client_id in (("held", "rec-1"), ("second", "rec-2"), ("queued", "q-1")):
+            spec = JobSpec.model_validate({**JOB, "client_id": client_id})
+            job = store.submit(spec, at=100.0).job
+            if role != "queued":
+                store.advance_to(job.id, JobState.PICKING, at=110.0, agv="agv01")
+                store.transition(job.id, JobState.RECOVERY, at=120.0,
+                                 reason="agv01 lost with the load on board")
+            ids[role] = job.id
+        return ids
+    finally:
+        store.close()
+
+
+@pytest.mark.timeout(600)
+def test_an_operator_decides_a_job_in_recovery_and_every_refusal_changes_nothing(
+        procs: ProcessPool, endpoint: str, tmp_path: Path) -> None:
+    ids = _stored_jobs(tmp_path / "jobs.db")
+    procs.start_router(endpoint)
+    dispatcher = agvfleet(procs, "dispatcher", "dispatcher", SITE, "--clock", "wall", "--agvs",
+                          "2", "--store", str(tmp_path / "jobs.db"), "--connect", endpoint,
+                          ready=r"ready: dispatcher")
+    api = start_api(procs, endpoint, tmp_path)
+    held, queued = ids["held"], ids["queued"]
+    events: list[tuple[str, dict[str, Any]]] = []
+    done = threading.Event()
+    with api.client("viewer", timeout_s=30.0) as viewer, api.client("operator") as op:
+        assert viewer.get(f"/api/v1/jobs/{held}").json()["state"] == "RECOVERY"
+        recover = f"/api/v1/jobs/{held}/recover"
+        with api.client(None) as anonymous:
+            _problem(anonymous.post(recover, json={"outcome": "delivered"}), 401,
+                     "unauthorized")
+        _problem(viewer.post(recover, json={"outcome": "delivered"}), 403, "forbidden")
+        _problem(op.post(recover, json={"outcome": "found"}), 422, "invalid_message", "outcome")
+        _problem(op.post(recover, json={}), 422, "invalid_message", "outcome")
+        _problem(op.post(recover, json={"outcome": "lost", "note": "x" * 600}), 422,
+                 "invalid_message", "note")
+        _problem(op.post(recover, json={"outcome": "lost", "note": "bad\u202enote"}), 422,
+                 "invalid_message", "note")
+        _problem(op.post(recover, json={"outcome": "lost", "by": "someone"}), 422,
+                 "invalid_message", "by")
+        _problem(op.post("/api/v1/jobs/job-999999/recover", json={"outcome": "lost"}), 404,
+                 "unknown_job")
+        _problem(op.post(f"/api/v1/jobs/{queued}/recover", json={"outcome": "delivered"}), 409,
+                 "not_in_recovery")
+        assert viewer.get(f"/api/v1/jobs/{held}").json()["state"] == "RECOVERY"
+        assert viewer.get(f"/api/v1/jobs/{queued}").json()["state"] == "QUEUED"
+        assert viewer.get("/api/v1/paths").json() == []      # no order sent: no path
+
+        with viewer.stream("GET", "/api/v1/events") as response:
+            reader = threading.Thread(target=_read_events, args=(response, events, done),
+                                      daemon=True)
+            reader.start()
+            decided = op.post(recover, json={"outcome": "delivered", "note": "found at FOLD-in"})
+            assert decided.status_code == 200, decided.text
+            assert decided.json()["state"] == "DONE" and "DONE" in decided.json()["timestamps"]
+            lost = op.post(f"/api/v1/jobs/{ids['second']}/recover", json={"outcome": "lost"})
+            assert lost.status_code == 200 and lost.json()["state"] == "FAILED", lost.text
+            wait = threading.Event()
+            for _ in range(300):                 # bounded: 300 x 0.1 s
+                if {(d["id"], d["state"]) for k, d in events if k == "job"} >= {
+                        (held, "DONE"), (ids["second"], "FAILED")}:
+                    break
+                wait.wait(0.1)
+            done.set()
+        assert (held, "DONE") in {(d["id"], d["state"]) for k, d in events if k == "job"}, events
+        assert viewer.get(f"/api/v1/jobs/{held}").json()["state"] == "DONE"
+        _problem(op.post(recover, json={"outcome": "returned"}), 409, "not_in_recovery")
+        assert viewer.get(f"/api/v1/jobs/{held}").json()["state"] == "DONE"
+    # the decision is the dispatcher's, recorded with the token holder's name
+    dispatcher.wait_for_log(rf"{held} delivered by operator", timeout_s=10.0)
+
+
+@pytest.mark.timeout(600)
+def test_one_job_read_follows_what_the_dispatcher_publishes(
+        api: ApiServer, endpoint: str) -> None:
+    with api.client("viewer") as viewer, api.client("operator") as op:
+        job_id = op.post("/api/v1/jobs", json=JOB).json()["id"]
+        assert viewer.get(f"/api/v1/jobs/{job_id}").json()["state"] == "QUEUED"
+        # cancelled past the HTTP API (the zenoh job API): the next reads catch up within
+        # far less than the 10 s a read may lag should a publication be lost
+        with client(endpoint) as session:
+            reply = query_json(session, jobs_cancel_key(SITE), JobCancelReply,
+                               request=JobCancel(job_id=job_id, reason="by hand").to_json(),
+                               timeout_s=10.0, service="the dispatcher")
+            assert reply.job is not None and reply.job.state is JobState.CANCELLED
+        wait = threading.Event()
+        seen = []
+        for _ in range(50):                      # bounded: 50 x 0.05 s
+            seen.append(viewer.get(f"/api/v1/jobs/{job_id}").json()["state"])
+            if seen[-1] == "CANCELLED":
+                break
+            wait.wait(0.05)
+        assert seen[-1] == "CANCELLED", seen

@@ -11,7 +11,7 @@ const SVG = "http://www.w3.org/2000/svg";
 const state = {
   token: localStorage.getItem(TOKEN_KEY) || "",
   role: "", site: null, agvs: new Map(), jobs: new Map(), trails: new Map(), t: 0,
-  stream: null,
+  paths: new Map(), stream: null,
 };
 
 const $ = (sel) => document.querySelector(sel);
@@ -81,6 +81,7 @@ async function drawSite() {
   }
   map.appendChild(stations);
   map.appendChild(svg("g", { id: "trails" }));
+  map.appendChild(svg("g", { id: "paths" }));
   map.appendChild(svg("g", { id: "agv-layer" }));
 }
 
@@ -126,14 +127,61 @@ function drawAgv(agv) {
     $("#trails").appendChild(path);
   }
   path.setAttribute("points", trail.map(([x, y]) => `${mapX(x)},${mapY(y)}`).join(" "));
+  drawPath(agv.serial);
+}
+
+// The order path ahead of an AGV: its base (released, solid) and horizon (dashed), from
+// the order the dispatcher sent, drawn from where the AGV stands on, while that order runs.
+function ahead(points, x, y) {
+  // the points after the segment nearest (x, y): those not passed yet
+  let best = 0, bestD = Infinity;
+  for (let i = 0; i + 1 < points.length; i++) {
+    const [ax, ay] = points[i], [bx, by] = points[i + 1];
+    const dx = bx - ax, dy = by - ay, len = dx * dx + dy * dy;
+    const u = len > 0 ? Math.max(0, Math.min(1, ((x - ax) * dx + (y - ay) * dy) / len)) : 0;
+    const d = Math.hypot(ax + u * dx - x, ay + u * dy - y);
+    if (d < bestD) { bestD = d; best = i + 1; }
+  }
+  return points.slice(best);
+}
+
+function drawPath(serial) {
+  if (!state.site) return;
+  const layer = $("#paths");
+  const agv = state.agvs.get(serial);
+  const path = state.paths.get(serial);
+  const running = agv && path && agv.x !== null && agv.order_id === path.order_id &&
+    agv.mode !== "idle" && agv.connection === "online";
+  for (const part of ["base", "horizon"]) {
+    let line = layer.querySelector(`[data-serial="${CSS.escape(serial)}"][data-part="${part}"]`);
+    if (!running) { if (line) line.remove(); continue; }
+    if (!line) {
+      line = svg("polyline", { class: `path-${part}`, "data-serial": serial, "data-part": part });
+      layer.appendChild(line);
+    }
+    const points = part === "base" ? [[agv.x, agv.y], ...ahead(path.base, agv.x, agv.y)]
+      : path.horizon;
+    line.dataset.order = path.order_id;
+    line.dataset.points = String(points.length);
+    line.setAttribute("points", points.map(([x, y]) => `${mapX(x)},${mapY(y)}`).join(" "));
+  }
+}
+
+function takePath(path) {
+  state.paths.set(path.serial, path);
+  drawPath(path.serial);
 }
 
 // ------------------------------------------------------------------------- AGVs
+// what the operators asked (pause_asked, given while the AGV reports otherwise) decides
+// the buttons; what the AGV reports (paused) its colour
+const asked = (a) => (a.pause_asked === null || a.pause_asked === undefined ? a.paused
+  : a.pause_asked);
 const COMMANDS = [
-  ["pause", "Pause", (a) => !a.paused], ["resume", "Resume", (a) => a.paused],
+  ["pause", "Pause", (a) => !asked(a)], ["resume", "Resume", (a) => asked(a)],
   ["out-of-service", "Out", (a) => !a.out_of_service],
   ["in-service", "In service", (a) => a.out_of_service],
-  ["charge", "Charge", (a) => a.mode === "idle" && !a.paused],
+  ["charge", "Charge", (a) => a.mode === "idle" && !asked(a)],
 ];
 
 function renderAgvRow(agv) {
@@ -150,7 +198,8 @@ function renderAgvRow(agv) {
   }
   row.querySelector(".serial").textContent = agv.serial;
   const flags = [agv.connection !== "online" && agv.connection !== agv.mode ? agv.connection : "",
-    agv.paused ? "paused" : "", agv.out_of_service ? "out of service" : "",
+    agv.paused ? "paused" : "", asked(agv) !== agv.paused ? (asked(agv) ? "pause asked"
+      : "resume asked") : "", agv.out_of_service ? "out of service" : "",
     agv.stuck ? "stuck" : "", ...agv.errors].filter(Boolean);
   row.querySelector(".mode").textContent = agv.mode + (flags.length ? ` (${flags.join(", ")})` : "");
   row.dataset.mode = agv.mode;
@@ -230,14 +279,37 @@ function renderJob(job) {
   const actions = row.querySelector(".actions");
   const operator = state.role === "operator" || state.role === "admin";
   const cancellable = operator && ["QUEUED", "ASSIGNED", "TO_PICKUP"].includes(job.state);
-  if (actions.dataset.key === String(cancellable)) { applyFilter(row, job); return; }
-  actions.dataset.key = String(cancellable);
+  const recoverable = operator && job.state === "RECOVERY";
+  const key = `${cancellable}|${recoverable}`;
+  if (actions.dataset.key === key) { applyFilter(row, job); return; }
+  actions.dataset.key = key;
   actions.replaceChildren();
   if (cancellable) {
     actions.appendChild(el("button", { type: "button", class: "small", "data-cancel": job.id },
       "Cancel"));
   }
+  if (recoverable) {
+    // the operator's decision: what was found of the load
+    for (const [outcome, label] of RECOVER_OUTCOMES) {
+      actions.appendChild(el("button", { type: "button", class: "small",
+        "data-recover": job.id, "data-outcome": outcome,
+        title: `${job.id}: the load was ${outcome}` }, label));
+    }
+  }
   applyFilter(row, job);
+}
+
+const RECOVER_OUTCOMES = [["delivered", "Delivered"], ["returned", "Returned"],
+  ["lost", "Lost"]];
+
+async function recover(jobId, outcome) {
+  const note = window.prompt(`${jobId} ${outcome}: a note (optional)`, "") || "";
+  try {
+    takeJob(await call("POST", `/jobs/${encodeURIComponent(jobId)}/recover`,
+      note ? { outcome, note } : { outcome }));
+  } catch (err) {
+    alertLine({ level: "error", text: `recover ${jobId}: ${err.message}` });
+  }
 }
 
 function applyFilter(row, job) {
@@ -349,6 +421,8 @@ function handle(block) {
     takeAgvs(payload.agvs);
   } else if (kind === "job") {
     takeJob(payload);
+  } else if (kind === "path") {
+    takePath(payload);
   } else if (kind === "alert") {
     alertLine(payload);
   } else if (kind === "dropped") {
@@ -436,6 +510,9 @@ document.addEventListener("click", async (event) => {
   if (target.dataset.cmd) {
     target.disabled = true;
     await command(target.dataset.serial, target.dataset.cmd);
+  } else if (target.dataset.recover) {
+    target.disabled = true;
+    await recover(target.dataset.recover, target.dataset.outcome);
   } else if (target.dataset.cancel) {
     target.disabled = true;
     try {
