@@ -13,7 +13,9 @@ and ``agvfleet api`` as separate processes, as in ``agvfleet bench transport``):
   its report's ``ticks`` and ``tick_us``) over a window with no client, then over one with
   ``--sse-clients`` clients reading the event stream, a job submitted over HTTP every
   0.5 s in both. Goal: no more than 10 % higher. On a machine with fewer cores than
-  processes the clients' CPU is the dispatcher's too: say how loaded it was.
+  processes the clients' CPU is the dispatcher's too: say how loaded it was. The CPU of
+  the API process and of the dispatcher over each window (% of one core) tell what the
+  clients cost the API, and what is left of the dispatcher's share.
 
     agvfleet bench api                            # 100 AGVs x 10 Hz
     agvfleet bench api --agvs 50 --window 10 --json api.json
@@ -37,7 +39,7 @@ import httpx
 import numpy as np
 
 from agvfleet.bench.jsonout import add_json_argument, write_json
-from agvfleet.bench.transport import _bench_site, _Orders
+from agvfleet.bench.transport import _bench_site, _cpu_seconds, _Orders
 from agvfleet.launch import Launcher, free_endpoint, free_port
 from fleet.protocol import Order
 from fleet.runtime.process import node_session
@@ -86,6 +88,8 @@ class _Figures:
     sse_connected: int
     sse_events: int
     agvs_listed: int
+    cpu_alone: dict[str, float]        # process -> % of one core over the window
+    cpu_with_sse: dict[str, float]
 
 
 def run(args: argparse.Namespace, out: TextIO = sys.stdout) -> int:
@@ -115,7 +119,9 @@ def run(args: argparse.Namespace, out: TextIO = sys.stdout) -> int:
                 launcher.start("api", ["api", str(site), "--tokens", str(tokens), "--port",
                                        str(port), "--connect", endpoint],
                                ready=r"ready: api", ready_timeout_s=120.0)
-                figures = _measure(args, endpoint, f"http://127.0.0.1:{port}")
+                pids = {p.name: p.popen.pid for p in launcher.processes
+                        if p.name in ("dispatcher", "api")}
+                figures = _measure(args, endpoint, f"http://127.0.0.1:{port}", pids)
             finally:
                 load.terminate()
                 load.wait(30)
@@ -140,16 +146,21 @@ def _timed(client: httpx.Client, path: str, count: int) -> tuple[list[float], di
     return times, refused
 
 
-def _round_ms(session: Any, window: float) -> float:
-    """The dispatcher's mean tick wall time (ms) over ``window`` s from now."""
+def _round_ms(session: Any, window: float,
+              pids: dict[str, int]) -> tuple[float, dict[str, float]]:
+    """The dispatcher's mean tick wall time (ms) over ``window`` s from now, and the CPU of
+    each process of ``pids`` over it (% of one core)."""
     first: DispatcherReport = query_json(session, report_key(_SITE), DispatcherReport,
                                           service="the dispatcher")
+    cpu0, wall0 = {n: _cpu_seconds(pid) for n, pid in pids.items()}, time.perf_counter()
     time.sleep(window)
+    cpu1, wall1 = {n: _cpu_seconds(pid) for n, pid in pids.items()}, time.perf_counter()
     last: DispatcherReport = query_json(session, report_key(_SITE), DispatcherReport,
                                          service="the dispatcher")
     ticks = last.counters.get("ticks", 0) - first.counters.get("ticks", 0)
     spent = last.counters.get("tick_us", 0) - first.counters.get("tick_us", 0)
-    return spent / ticks / 1000 if ticks else float("nan")
+    cpu = {n: 100 * (cpu1[n] - cpu0[n]) / (wall1 - wall0) for n in pids}
+    return (spent / ticks / 1000 if ticks else float("nan")), cpu
 
 
 class _Listeners:
@@ -215,7 +226,8 @@ class _Feeder:
         self.thread.join(timeout=35.0)
 
 
-def _measure(args: argparse.Namespace, endpoint: str, base_url: str) -> _Figures:
+def _measure(args: argparse.Namespace, endpoint: str, base_url: str,
+             pids: dict[str, int]) -> _Figures:
     orders = _Orders()
     submitted: dict[str, float] = {}
     headers = {"Authorization": f"Bearer {_TOKEN}"}
@@ -241,10 +253,10 @@ def _measure(args: argparse.Namespace, endpoint: str, base_url: str) -> _Figures
         job, job_refused = _timed(http, f"/api/v1/jobs/{job_id}", args.gets)
         # the same work in both windows: a job every 0.5 s, over HTTP
         with _Feeder(base_url, first=args.jobs):
-            round_alone = _round_ms(session, args.window)
+            round_alone, cpu_alone = _round_ms(session, args.window, pids)
             with _Listeners(base_url, args.sse_clients) as listeners:
                 time.sleep(2.0)    # every client connected and past its first snapshot
-                round_with = _round_ms(session, args.window)
+                round_with, cpu_with = _round_ms(session, args.window, pids)
                 connected, events = listeners.connected, listeners.events
     with orders.lock:
         latencies = [1000 * (orders.arrived[j] - t) for j, t in submitted.items()
@@ -253,7 +265,7 @@ def _measure(args: argparse.Namespace, endpoint: str, base_url: str) -> _Figures
                         f"job {k}": v for k, v in job_refused.items()}}, submit_ms=latencies,
                     submitted=len(submitted), round_alone_ms=round_alone,
                     round_with_sse_ms=round_with, sse_connected=connected, sse_events=events,
-                    agvs_listed=agvs_listed)
+                    agvs_listed=agvs_listed, cpu_alone=cpu_alone, cpu_with_sse=cpu_with)
 
 
 def _met(ok: bool) -> str:
@@ -276,6 +288,7 @@ def _figures_json(f: _Figures) -> dict[str, object]:
         "round_alone_ms": f.round_alone_ms, "round_with_sse_ms": f.round_with_sse_ms,
         "round_rise": _rise(f), "sse_connected": f.sse_connected, "sse_events": f.sse_events,
         "agvs_listed": f.agvs_listed,
+        "cpu_alone_percent": f.cpu_alone, "cpu_with_sse_percent": f.cpu_with_sse,
         "goals": {"get_p99_ms": GET_P99_GOAL_MS, "submit_p99_ms": SUBMIT_P99_GOAL_MS,
                   "round_rise": ROUND_RISE_GOAL,
                   "get_met": max(agv99, job99) < GET_P99_GOAL_MS,
@@ -306,3 +319,6 @@ def _report(args: argparse.Namespace, f: _Figures, out: TextIO) -> None:
           f"{f.sse_connected} of {args.sse_clients} event-stream clients ({f.sse_events} "
           f"events read): {100 * rise:+.1f} %   goal <= +{100 * ROUND_RISE_GOAL:.0f} %: "
           f"{_met(rise <= ROUND_RISE_GOAL)}", file=out)
+    print("  CPU, % of one core, alone -> with the clients: " + ", ".join(
+        f"{name} {f.cpu_alone[name]:.0f} -> {f.cpu_with_sse[name]:.0f}"
+        for name in sorted(f.cpu_alone)), file=out)

@@ -41,3 +41,6 @@ def test_bench_api_lists_every_agv_it_offers(tmp_path: Path) -> None:
     assert record["agvs_listed"] == _AGVS, record
     assert record["submit_order_n"] == record["submitted"] == 3, record
     assert record["sse_connected"] == 2, record
+    for window in ("cpu_alone_percent", "cpu_with_sse_percent"):
+        assert set(record[window]) == {"api", "dispatcher"}, record
+        assert all(cpu > 0 for cpu in record[window].values()), record
