@@ -385,8 +385,9 @@ class DispatcherService:
         return future.result(timeout=self.config.query_timeout_s)
 
     def _answer_asked(self) -> None:
-        """Do the work of every query waiting, in arrival order."""
-        while True:
+        """Do the work of the queries waiting now, in arrival order (not those that come
+        meanwhile: a flood of queries must leave the states and the rounds their turn)."""
+        for _ in range(self._asked.qsize()):
             try:
                 item = self._asked.get_nowait()
             except queue.Empty:
