@@ -1,7 +1,9 @@
 """End to end with ``agvfleet up`` (router, dispatcher, agents and world as processes) and a
-real ``agvfleet api``: a job submitted over HTTP reaches DONE on the event stream; and the
-web console in a real headless Chromium (the OS package, through chromedriver) shows every
-AGV, takes a job through its form to DONE, and pauses an AGV: it stops on the page and the
+real ``agvfleet api``: a job submitted over HTTP reaches DONE on the event stream, its AGV's
+order path is served and streamed, and an AGV's ``paused`` is what the agent reports (a
+pause sent to it past the dispatcher shows); and the web console in a real headless
+Chromium (the OS package, through chromedriver) shows every AGV, takes a job through its
+form to DONE with its path drawn on the map, and pauses an AGV: it stops on the page and the
 KPIs count it paused."""
 
 from __future__ import annotations
@@ -16,8 +18,11 @@ from typing import Any, TypeVar
 import httpx
 import pytest
 
+from fleet.protocol import HeaderCounter, Subtopic, agv_topic
+from fleet.protocol.builders import build_instant_actions, instant_action
+from fleet.protocol.wire import utc_now
 from tests.integration.api_server import TOKENS, ApiServer, start_api
-from tests.integration.fleet import READY_S, SITE, agvfleet
+from tests.integration.fleet import READY_S, SITE, agvfleet, client
 from tests.integration.procs import ProcessPool
 
 CHROMIUM = "/usr/bin/chromium"
@@ -56,9 +61,10 @@ def _until(check: Callable[[], T | None], what: str, timeout_s: float,
 # test ends (the job's state is also read by polling); its socket is then closed by the
 # collector, which is no fault of the API
 @pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")
-def test_a_job_submitted_over_http_reaches_done_on_the_stream(
-        fleet_api: ApiServer, procs: ProcessPool) -> None:
+def test_a_job_over_http_reaches_done_on_the_stream_with_its_path_and_pauses_are_reported(
+        fleet_api: ApiServer, procs: ProcessPool, endpoint: str) -> None:
     states: list[str] = []
+    paths: list[dict[str, Any]] = []
     got_done = threading.Event()
     with fleet_api.client("operator", timeout_s=60.0) as op:
         job_id = op.post("/api/v1/jobs", json={
@@ -72,6 +78,8 @@ def test_a_job_submitted_over_http_reaches_done_on_the_stream(
                 for line in response.iter_lines():
                     if line.startswith("event: "):
                         kind = line[7:]
+                    elif line.startswith("data: ") and kind == "path":
+                        paths.append(json.loads(line[6:]))
                     elif line.startswith("data: ") and kind == "job":
                         job = json.loads(line[6:])
                         if job["id"] == job_id:
@@ -82,6 +90,19 @@ def test_a_job_submitted_over_http_reaches_done_on_the_stream(
 
         reader = threading.Thread(target=read, daemon=True)
         reader.start()
+
+        def served_path() -> dict[str, Any] | None:
+            # the job's AGV's path, of the order the AGV runs
+            agv = op.get(f"/api/v1/jobs/{job_id}").json()["assigned_agv"]
+            if agv is None:
+                return None
+            order = op.get(f"/api/v1/agvs/{agv}").json()["order_id"]
+            mine = [p for p in op.get("/api/v1/paths").json() if p["serial"] == agv]
+            return mine[0] if mine and mine[0]["order_id"] == order and mine[0]["base"] else None
+
+        path = _until(served_path, f"no order path for {job_id}'s AGV", _JOB_S, procs)
+        assert path["order_id"].startswith(job_id), path
+        assert all(len(point) == 2 for point in path["base"] + path["horizon"]), path
         _until(lambda: got_done.is_set() or
                op.get(f"/api/v1/jobs/{job_id}").json()["state"] in ("DONE", "FAILED"),
                f"{job_id} did not end", _JOB_S, procs)
@@ -92,6 +113,30 @@ def test_a_job_submitted_over_http_reaches_done_on_the_stream(
         assert kpis["jobs_done"] >= 1 and kpis["agvs_online"] == len(AGVS)
         got_done.wait(10.0)
         assert states and states[-1] == "DONE", states
+        assert any(p["serial"] == path["serial"] for p in paths), paths
+
+        # paused is what the AGV reports: a pause sent to it past the dispatcher shows as
+        # paused, though no operator asked; and its end shows too
+        serial = AGVS[1]
+
+        def shows(paused: bool, asked: bool | None) -> Callable[[], bool]:
+            def check() -> bool:
+                now = op.get(f"/api/v1/agvs/{serial}").json()
+                return bool((now["paused"], now["pause_asked"]) == (paused, asked))
+            return check
+
+        headers = HeaderCounter()
+        with client(endpoint) as session:
+            for kind, paused, asked in (("startPause", True, False), ("stopPause", False, None)):
+                header = headers.header("agvfleet", serial, Subtopic.INSTANT_ACTIONS, utc_now())
+                message = build_instant_actions(header, [instant_action(kind, f"{kind}-t")])
+                session.put(agv_topic("agvfleet", serial, Subtopic.INSTANT_ACTIONS),
+                            message.to_json())
+                _until(shows(paused, asked), f"{serial} did not report paused={paused}", 30.0,
+                       procs)
+        # asked through the API, reported by the AGV: the two agree
+        assert op.post(f"/api/v1/agvs/{serial}/pause").status_code == 200
+        _until(shows(True, None), f"{serial} did not report the pause asked", 30.0, procs)
 
 
 # ------------------------------------------------------------------------ browser
@@ -163,6 +208,10 @@ def test_the_console_shows_the_fleet_runs_a_job_and_pauses_an_agv(
     browser.find_element("id", "submit-btn").click()
     job_id = _until(lambda: _attr(browser, "#submit-result", "data-job"),
                     "the form did not submit", 30.0, procs)
+    # its AGV's order path on the map, ahead of it, while the job runs
+    base = f'#paths polyline[data-part="base"][data-order^="{job_id}-"]'
+    _until(lambda: int(_attr(browser, base, "data-points") or 0) >= 2,
+           f"no path drawn for {job_id}", _JOB_S, procs)
     row = f'#job-table tr[data-job="{job_id}"]'
     _until(lambda: _attr(browser, row, "data-state") == "DONE",
            f"{job_id} did not reach DONE on the page", _JOB_S, procs)
