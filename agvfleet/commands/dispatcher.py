@@ -75,8 +75,9 @@ def register(sub: Any) -> None:
     p.add_argument("--policy", choices=[q.value for q in Policy], default="hungarian",
                    help="assignment policy (greedy is the baseline)")
     p.add_argument("--round-period", type=duration_or_zero_arg, default=None, metavar="TIME",
-                   help="least site time between two dispatch rounds (default 2s; 0: every "
-                        "tick)")
+                   help="least site time between two dispatch rounds the AGVs' states call "
+                        "for (default 2s; 0: every tick); a job submitted gets its round at "
+                        "once")
     p.add_argument("--no-coordination", action="store_true",
                    help="no traffic coordination (zone leases, deadlock resolution): the "
                         "purely reactive fleet")

@@ -234,11 +234,12 @@ class Dispatcher:
         agent_lost(self._fleet, record, at)
 
     # ================================================================= ticks
-    def tick(self, now: float) -> list[Outgoing]:
-        """Run what is due at site time ``now`` (s) and return the outbox."""
+    def tick(self, now: float, *, round_now: bool = False) -> list[Outgoing]:
+        """Run what is due at site time ``now`` (s) and return the outbox; ``round_now``: a
+        round, if one is needed, however recent the last one (a job just submitted)."""
         fs = self._fleet
         fs.now = now
-        if fs.round_needed and now - fs.last_round >= fs.config.round_period_s:
+        if fs.round_needed and (round_now or now - fs.last_round >= fs.config.round_period_s):
             run_round(fs, now)
         # the per-AGV chores need no finer grain than the states that feed them
         if now - fs.last_chores < fs.config.chores_period_s:

@@ -21,7 +21,9 @@ One :class:`DispatcherService` wraps one transport-free
   ``.../waits``), and breaks the deadlocks of the wait-for graph with ``goToRefuge``;
 - its clock is the wall clock, or the world's (``fleet/{site}/sim/clock``). In a lockstep
   simulation it ticks only when the world's barrier says so (:meth:`_try_tick`); otherwise
-  every ``tick_period_s`` of wall time, and at once after a submission.
+  every ``tick_period_s`` of wall time, and at once after a submission, with a round then
+  however recent the last one (``round_period_s`` bounds the rounds the states call for; a
+  submission's own round runs at most every ``prompt_round_s``, else at the next tick).
 
 zenoh calls back on its own threads; here every callback only parses and puts an item on
 one queue, and one worker (the thread that calls :meth:`run`) owns the Dispatcher and its
@@ -150,6 +152,7 @@ class ServiceConfig:
     reconnect_grace_s: and how long this node must have had its router by then (a router
         that restarts takes every token away for a moment).
     query_timeout_s: bound of a query's wait for the worker.
+    prompt_round_s: least wall time between two rounds run for a submission at once.
     future_tolerance_s: how far (s of site time) a state's timestamp may be ahead of this
         node's site clock (clocks of different hosts, a world's tick on its way); a state
         stamped further ahead is dropped, not taken as the newest.
@@ -164,6 +167,7 @@ class ServiceConfig:
     loss_grace_s: float = 0.25
     reconnect_grace_s: float = 3.0
     query_timeout_s: float = 5.0
+    prompt_round_s: float = 0.05
     future_tolerance_s: float = 300.0
     site_taken_after_s: float = 3.0
     name: str = "dispatcher"
@@ -268,6 +272,8 @@ class DispatcherService:
         self._stepped: dict[int, dict[str, SimStepped]] = {}
         self._tick: _Tick | None = None
         self._next_tick = 0.0
+        self._prompt_due = False                # a submission waits for its round
+        self._last_prompt = -math.inf           # monotonic s of the last round run for one
         self._warned: set[str] = set()
         self.desk = TrafficDesk(dispatcher, site=config.site, name=config.name)
         self._routes: dict[str, Callable[[Outgoing], None]] = {}
@@ -369,7 +375,7 @@ class DispatcherService:
             self._try_tick()
         elif self._free_running() and now >= self._next_tick:
             self._next_tick = now + self.config.tick_period_s
-            self._tick_now()
+            self._tick_now(round_now=self._prompt_due)
         self._publish_job_changes()
 
     def _free_running(self) -> bool:
@@ -621,14 +627,26 @@ class DispatcherService:
             del self._stepped[old]
 
     # ============================================================ free running
-    def _tick_now(self) -> None:
-        self._send(self._timed_tick(self.clock.now()))
+    def _tick_now(self, *, round_now: bool = False) -> None:
+        self._send(self._timed_tick(self.clock.now(), round_now=round_now))
         self._publish_job_changes()
 
-    def _timed_tick(self, t: float) -> list[Outgoing]:
+    def _prompt_round(self) -> None:
+        """A job was submitted: its round now, or at the next tick if one ran for a
+        submission within ``prompt_round_s`` (a burst of submissions shares its rounds)."""
+        now = time.monotonic()
+        if now - self._last_prompt < self.config.prompt_round_s:
+            self._prompt_due = True
+            return
+        self._last_prompt = now
+        self._tick_now(round_now=True)
+
+    def _timed_tick(self, t: float, *, round_now: bool = False) -> list[Outgoing]:
         """The dispatcher's tick at site time ``t``, its wall time counted."""
+        if round_now:
+            self._prompt_due = False
         start = time.perf_counter_ns()
-        outgoing = self.dispatcher.tick(t)
+        outgoing = self.dispatcher.tick(t, round_now=round_now)
         self.ticks += 1
         self.tick_us += (time.perf_counter_ns() - start) // 1000
         return outgoing
@@ -739,7 +757,7 @@ class DispatcherService:
                          submission.job.id, request.client_id)
             self._publish_job_changes()
             if self._free_running():
-                self._tick_now()                 # assign at once if a round is due
+                self._prompt_round()             # assign at once
             return JobSubmitReply(job_id=submission.job.id, duplicate=submission.duplicate)
 
         return self._call(work)

@@ -298,6 +298,9 @@ def _stored_jobs(path: Path) -> dict[str, str]:
 
 
 @pytest.mark.timeout(600)
+# the event-stream reader is a daemon thread that may still hold its connection when the
+# stream is left; its socket is then closed by the collector, which is no fault of the API
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")
 def test_an_operator_decides_a_job_in_recovery_and_every_refusal_changes_nothing(
         procs: ProcessPool, endpoint: str, tmp_path: Path) -> None:
     ids = _stored_jobs(tmp_path / "jobs.db")
@@ -348,6 +351,7 @@ def test_an_operator_decides_a_job_in_recovery_and_every_refusal_changes_nothing
                     break
                 wait.wait(0.1)
             done.set()
+        reader.join(10.0)
         assert (held, "DONE") in {(d["id"], d["state"]) for k, d in events if k == "job"}, events
         assert viewer.get(f"/api/v1/jobs/{held}").json()["state"] == "DONE"
         _problem(op.post(recover, json={"outcome": "returned"}), 409, "not_in_recovery")
