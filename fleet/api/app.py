@@ -57,6 +57,7 @@ from fastapi.responses import JSONResponse, Response, StreamingResponse
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from PIL import Image
 from pydantic import ValidationError
+from starlette.concurrency import run_in_threadpool
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from fleet.api.auth import Role, TokenFileError, TokenHolder, Tokens, load_tokens
@@ -248,6 +249,8 @@ class BodyLimit:
 
 
 # ------------------------------------------------------------------------ auth
+# The checks are coroutines (they never block): run on the event loop, not handed to a
+# worker thread and back for every request.
 _bearer = HTTPBearer(auto_error=False, description="a token of the API's token file")
 
 
@@ -267,17 +270,17 @@ def _holder(request: Request, credentials: HTTPAuthorizationCredentials | None,
     return holder
 
 
-def _viewer(request: Request, credentials: Annotated[
+async def _viewer(request: Request, credentials: Annotated[
         HTTPAuthorizationCredentials | None, Depends(_bearer)]) -> TokenHolder:
     return _holder(request, credentials, Role.VIEWER)
 
 
-def _operator(request: Request, credentials: Annotated[
+async def _operator(request: Request, credentials: Annotated[
         HTTPAuthorizationCredentials | None, Depends(_bearer)]) -> TokenHolder:
     return _holder(request, credentials, Role.OPERATOR)
 
 
-def _admin(request: Request, credentials: Annotated[
+async def _admin(request: Request, credentials: Annotated[
         HTTPAuthorizationCredentials | None, Depends(_bearer)]) -> TokenHolder:
     return _holder(request, credentials, Role.ADMIN)
 
@@ -463,7 +466,7 @@ def build_app(site: Site, link: DispatcherLink, hub: EventHub, tokens: Tokens, *
         return JobSubmitted(id=reply.job_id, duplicate=reply.duplicate, href=href)
 
     @app.get(f"{API_PREFIX}/jobs/{{job_id}}", tags=["jobs"], responses=_PROBLEMS)
-    def get_job(job_id: JobIdPath, holder: ViewerDep) -> JobOut:
+    async def get_job(job_id: JobIdPath, holder: ViewerDep) -> JobOut:
         """One job: as its latest transition published told it (a few ms behind the
         dispatcher; at most 10 s, should a publication be lost), else as the dispatcher
         answers."""
@@ -471,7 +474,9 @@ def build_app(site: Site, link: DispatcherLink, hub: EventHub, tokens: Tokens, *
             raise ApiProblemError(404, "unknown_job", f"no job {job_id!r}", "job_id")
         job = hub.job(job_id)
         if job is None:
-            reply: JobStatusReply = ask(job_key(name, job_id), JobStatusReply)
+            # the query blocks: on a worker thread, not on the event loop
+            reply: JobStatusReply = await run_in_threadpool(
+                ask, job_key(name, job_id), JobStatusReply)
             assert reply.job is not None
             job = reply.job
             hub.remember_job(job)
@@ -506,7 +511,12 @@ def build_app(site: Site, link: DispatcherLink, hub: EventHub, tokens: Tokens, *
         log.info("api: %s %s by %s", job_id, body.outcome, holder.name)
         return job_out(reply.job, now=now())
 
-    def _fresh() -> None:
+    async def _fresh() -> None:
+        """An AGV list there is (asked for on a worker thread if none came yet)."""
+        if not hub.polled.is_set():
+            await run_in_threadpool(_first_list)
+
+    def _first_list() -> None:
         if not hub.polled.is_set():
             try:
                 hub.refresh()
@@ -519,16 +529,16 @@ def build_app(site: Site, link: DispatcherLink, hub: EventHub, tokens: Tokens, *
 
     @app.get(f"{API_PREFIX}/agvs", tags=["agvs"], response_model=list[AgvOut],
              responses=_PROBLEMS)
-    def list_agvs(holder: ViewerDep) -> Response:
+    async def list_agvs(holder: ViewerDep) -> Response:
         """Every AGV, in site order (as of the latest AGV list, at most a poll period
         old)."""
-        _fresh()
+        await _fresh()
         return Response(hub.agvs_json(), media_type="application/json")
 
     @app.get(f"{API_PREFIX}/agvs/{{serial}}", tags=["agvs"], responses=_PROBLEMS)
-    def get_agv(serial: SerialPath, holder: ViewerDep) -> AgvOut:
+    async def get_agv(serial: SerialPath, holder: ViewerDep) -> AgvOut:
         """One AGV."""
-        _fresh()
+        await _fresh()
         status = hub.agv(serial)
         if status is None:
             raise ApiProblemError(404, "unknown_agv", f"no AGV {serial!r} in this fleet", "serial")
@@ -562,7 +572,7 @@ def build_app(site: Site, link: DispatcherLink, hub: EventHub, tokens: Tokens, *
                  description="start of the shift (default: the API's start)")] = None
              ) -> Kpis:
         """The running shift's jobs and the fleet now."""
-        _fresh()
+        _first_list()
         t, agvs = hub.agvs()
         start = hub.first_t if since is None else site_seconds(since)
         listing: JobListReply = ask(jobs_list_key(name), JobListReply,
