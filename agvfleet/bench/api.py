@@ -14,8 +14,9 @@ and ``agvfleet api`` as separate processes, as in ``agvfleet bench transport``):
   ``--sse-clients`` clients reading the event stream, a job submitted over HTTP every
   0.5 s in both. Goal: no more than 10 % higher. On a machine with fewer cores than
   processes the clients' CPU is the dispatcher's too: say how loaded it was. The CPU of
-  the API process and of the dispatcher over each window (% of one core) tell what the
-  clients cost the API, and what is left of the dispatcher's share.
+  the API process, of the dispatcher and of this process (its clients) over each window
+  (% of one core) tell what the clients cost the API, what they cost themselves, and what
+  is left of the dispatcher's share.
 
     agvfleet bench api                            # 100 AGVs x 10 Hz
     agvfleet bench api --agvs 50 --window 10 --json api.json
@@ -26,6 +27,7 @@ Wall seconds and milliseconds.
 from __future__ import annotations
 
 import argparse
+import os
 import subprocess
 import sys
 import tempfile
@@ -121,6 +123,7 @@ def run(args: argparse.Namespace, out: TextIO = sys.stdout) -> int:
                                ready=r"ready: api", ready_timeout_s=120.0)
                 pids = {p.name: p.popen.pid for p in launcher.processes
                         if p.name in ("dispatcher", "api")}
+                pids["bench"] = os.getpid()     # this process: its HTTP and stream clients
                 figures = _measure(args, endpoint, f"http://127.0.0.1:{port}", pids)
             finally:
                 load.terminate()

@@ -42,5 +42,5 @@ def test_bench_api_lists_every_agv_it_offers(tmp_path: Path) -> None:
     assert record["submit_order_n"] == record["submitted"] == 3, record
     assert record["sse_connected"] == 2, record
     for window in ("cpu_alone_percent", "cpu_with_sse_percent"):
-        assert set(record[window]) == {"api", "dispatcher"}, record
+        assert set(record[window]) == {"api", "bench", "dispatcher"}, record
         assert all(cpu > 0 for cpu in record[window].values()), record
