@@ -21,11 +21,15 @@ One :class:`DispatcherService` wraps one transport-free
   ``.../waits``), and breaks the deadlocks of the wait-for graph with ``goToRefuge``;
 - its clock is the wall clock, or the world's (``fleet/{site}/sim/clock``). In a lockstep
   simulation it ticks only when the world's barrier says so (:meth:`_try_tick`); otherwise
-  every ``tick_period_s`` of wall time, and at once after a submission.
+  every ``tick_period_s`` of wall time, and at once after a submission, with a round then
+  however recent the last one (``round_period_s`` bounds the rounds the states call for; a
+  submission's own round runs at most every ``prompt_round_s``, else at the next tick).
 
 zenoh calls back on its own threads; here every callback only parses and puts an item on
 one queue, and one worker (the thread that calls :meth:`run`) owns the Dispatcher and its
-SQLite store. Queries wait (bounded) for the worker's answer.
+SQLite store. Queries wait (bounded) for the worker's answer: their work goes ahead of the
+states queued (a lane of its own, in arrival order), so that a submission is not served
+behind a second of 1000 AGV states and its round follows it at once.
 
 Example::
 
@@ -148,6 +152,7 @@ class ServiceConfig:
     reconnect_grace_s: and how long this node must have had its router by then (a router
         that restarts takes every token away for a moment).
     query_timeout_s: bound of a query's wait for the worker.
+    prompt_round_s: least wall time between two rounds run for a submission at once.
     future_tolerance_s: how far (s of site time) a state's timestamp may be ahead of this
         node's site clock (clocks of different hosts, a world's tick on its way); a state
         stamped further ahead is dropped, not taken as the newest.
@@ -162,6 +167,7 @@ class ServiceConfig:
     loss_grace_s: float = 0.25
     reconnect_grace_s: float = 3.0
     query_timeout_s: float = 5.0
+    prompt_round_s: float = 0.05
     future_tolerance_s: float = 300.0
     site_taken_after_s: float = 3.0
     name: str = "dispatcher"
@@ -254,6 +260,9 @@ class DispatcherService:
         self.config = config
         self.name = config.name
         self._queue: queue.SimpleQueue[tuple[str, Any]] = queue.SimpleQueue()
+        # the work of queries waiting for their answer, done before the next queued item
+        self._asked: queue.SimpleQueue[tuple[Callable[[], Any], Future[Any]]] = \
+            queue.SimpleQueue()
         self._known = frozenset(dispatcher.agv_ids)
         self._link = RouterLink(session)
         self._tokens: TokenTracker | None = None
@@ -263,6 +272,8 @@ class DispatcherService:
         self._stepped: dict[int, dict[str, SimStepped]] = {}
         self._tick: _Tick | None = None
         self._next_tick = 0.0
+        self._prompt_due = False                # a submission waits for its round
+        self._last_prompt = -math.inf           # monotonic s of the last round run for one
         self._warned: set[str] = set()
         self.desk = TrafficDesk(dispatcher, site=config.site, name=config.name)
         self._routes: dict[str, Callable[[Outgoing], None]] = {}
@@ -342,9 +353,11 @@ class DispatcherService:
             "state": self._on_state, "connection": self._on_connection,
             "token": self._on_token, "clock": self._on_clock, "stepped": self._on_stepped,
             "call": self._on_call, "lease": self._on_lease, "waits": self._on_waits,
+            "asked": lambda _: self._answer_asked(),
         }
         last_chores = 0.0
         while not stop.is_set():
+            self._answer_asked()
             try:
                 kind, item = self._queue.get(timeout=_CHORES_S)
             except queue.Empty:
@@ -363,7 +376,7 @@ class DispatcherService:
             self._try_tick()
         elif self._free_running() and now >= self._next_tick:
             self._next_tick = now + self.config.tick_period_s
-            self._tick_now()
+            self._tick_now(round_now=self._prompt_due)
         self._publish_job_changes()
 
     def _free_running(self) -> bool:
@@ -371,10 +384,23 @@ class DispatcherService:
         return self.clock.kind == "wall" or self.clock.mode == "realtime"
 
     def _call(self, fn: Callable[[], T]) -> T:
-        """Run ``fn`` on the worker and wait for its result (from a zenoh thread)."""
+        """Run ``fn`` on the worker, ahead of the queued states, and wait for its result
+        (from a zenoh thread)."""
         future: Future[T] = Future()
-        self._put("call", (fn, future))
+        self._asked.put((fn, future))
+        self._put("asked", None)              # wakes an idle worker; a busy one looks first
         return future.result(timeout=self.config.query_timeout_s)
+
+    def _answer_asked(self) -> None:
+        """Do the work of the queries waiting now, in arrival order (not those that come
+        meanwhile: a flood of queries must leave the states and the rounds their turn)."""
+        for _ in range(self._asked.qsize()):
+            try:
+                item = self._asked.get_nowait()
+            except queue.Empty:
+                return
+            self._on_call(item)
+            self._publish_job_changes()
 
     def _on_call(self, item: tuple[Callable[[], Any], Future[Any]]) -> None:
         fn, future = item
@@ -602,14 +628,26 @@ class DispatcherService:
             del self._stepped[old]
 
     # ============================================================ free running
-    def _tick_now(self) -> None:
-        self._send(self._timed_tick(self.clock.now()))
+    def _tick_now(self, *, round_now: bool = False) -> None:
+        self._send(self._timed_tick(self.clock.now(), round_now=round_now))
         self._publish_job_changes()
 
-    def _timed_tick(self, t: float) -> list[Outgoing]:
+    def _prompt_round(self) -> None:
+        """A job was submitted: its round now, or at the next tick if one ran for a
+        submission within ``prompt_round_s`` (a burst of submissions shares its rounds)."""
+        now = time.monotonic()
+        if now - self._last_prompt < self.config.prompt_round_s:
+            self._prompt_due = True
+            return
+        self._last_prompt = now
+        self._tick_now(round_now=True)
+
+    def _timed_tick(self, t: float, *, round_now: bool = False) -> list[Outgoing]:
         """The dispatcher's tick at site time ``t``, its wall time counted."""
+        if round_now:
+            self._prompt_due = False
         start = time.perf_counter_ns()
-        outgoing = self.dispatcher.tick(t)
+        outgoing = self.dispatcher.tick(t, round_now=round_now)
         self.ticks += 1
         self.tick_us += (time.perf_counter_ns() - start) // 1000
         return outgoing
@@ -720,7 +758,7 @@ class DispatcherService:
                          submission.job.id, request.client_id)
             self._publish_job_changes()
             if self._free_running():
-                self._tick_now()                 # assign at once if a round is due
+                self._prompt_round()             # assign at once
             return JobSubmitReply(job_id=submission.job.id, duplicate=submission.duplicate)
 
         return self._call(work)
