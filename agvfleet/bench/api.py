@@ -8,12 +8,13 @@ and ``agvfleet api`` as separate processes, as in ``agvfleet bench transport``):
 - **submit -> order over HTTP**: from just before a POST /api/v1/jobs leaves this process
   to the arrival here of the order the dispatcher sends for the job (a zenoh subscriber on
   every AGV's order topic), p50 and p99. Goal: p99 under 30 ms. The dispatcher runs with
-  ``--round-period 0`` so that a round may follow every submission.
+  its default round period, as a site runs it (a submission's round runs at once).
 - **event-stream clients**: the dispatcher's mean round time (wall time of its ticks, from
-  its report's ``ticks`` and ``tick_us``) over a window with no client, then over one with
-  ``--sse-clients`` clients reading the event stream, a job submitted over HTTP every
-  0.5 s in both. Goal: no more than 10 % higher. On a machine with fewer cores than
-  processes the clients' CPU is the dispatcher's too: say how loaded it was. The CPU of
+  its report's ``ticks`` and ``tick_us``) over windows with no client and windows with
+  ``--sse-clients`` clients reading the event stream, in turn (``--pairs`` of each, their
+  means compared), a job submitted over HTTP every 0.5 s in all. Goal: no more than 10 %
+  higher. On a machine with fewer cores than processes the clients' CPU is the
+  dispatcher's too: say how loaded it was. The CPU of
   the API process, of the dispatcher and of this process (its clients) over each window
   (% of one core) tell what the clients cost the API, what they cost themselves, and what
   is left of the dispatcher's share.
@@ -28,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -42,6 +44,7 @@ import numpy as np
 
 from agvfleet.bench.jsonout import add_json_argument, write_json
 from agvfleet.bench.transport import _bench_site, _cpu_seconds, _Orders
+from agvfleet.cli import UserError
 from agvfleet.launch import Launcher, free_endpoint, free_port
 from fleet.protocol import Order
 from fleet.runtime.process import node_session
@@ -70,6 +73,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--sse-clients", type=int, default=20, help="event-stream clients")
     parser.add_argument("--window", type=float, default=15.0,
                         help="wall seconds of each round-time window (default 15)")
+    parser.add_argument("--pairs", type=int, default=2,
+                        help="round-time windows alone and with the clients, in turn "
+                             "(default: 2)")
     parser.add_argument("--warmup", type=float, default=5.0, help="wall seconds before it")
     add_json_argument(parser)
 
@@ -96,6 +102,8 @@ class _Figures:
 
 def run(args: argparse.Namespace, out: TextIO = sys.stdout) -> int:
     """Run the benchmark and print its figures and goals; exit status 0."""
+    if args.pairs < 1:
+        raise UserError(f"--pairs must be at least 1, got {args.pairs}")
     with tempfile.TemporaryDirectory(prefix="agvfleet-bench-") as tmp:
         folder = Path(tmp)
         site = _bench_site(folder, args.agvs)
@@ -103,12 +111,13 @@ def run(args: argparse.Namespace, out: TextIO = sys.stdout) -> int:
         tokens.write_text(f"bench:operator:{_TOKEN}\n")
         endpoint = free_endpoint()
         port = free_port()
-        duration = args.warmup + 2 * args.window + args.jobs * args.jobs_every + 120.0
+        duration = (args.warmup + 2 * args.pairs * (args.window + 2.0)
+                    + args.jobs * args.jobs_every + 120.0)
         with Launcher(folder / "logs") as launcher:
             launcher.start("router", ["router", "--listen", endpoint],
                            ready=r"ready: zenoh router")
             launcher.start("dispatcher", ["dispatcher", str(site), "--clock", "wall",
-                                          "--round-period", "0", "--agvs", str(args.agvs),
+                                          "--agvs", str(args.agvs),
                                           "--store", str(folder / "jobs.db"),
                                           "--connect", endpoint],
                            ready=r"ready: dispatcher", ready_timeout_s=120.0)
@@ -255,12 +264,21 @@ def _measure(args: argparse.Namespace, endpoint: str, base_url: str,
         agvs_listed = len(listed.json()) if listed.status_code == 200 else 0
         job, job_refused = _timed(http, f"/api/v1/jobs/{job_id}", args.gets)
         # the same work in both windows: a job every 0.5 s, over HTTP
+        # windows alone and with the clients in turn, so that a drift of the machine's
+        # load (the two cores are shared by every process of the bench) falls on both
+        alone: list[tuple[float, dict[str, float]]] = []
+        with_sse: list[tuple[float, dict[str, float]]] = []
+        connected, events = args.sse_clients, 0
         with _Feeder(base_url, first=args.jobs):
-            round_alone, cpu_alone = _round_ms(session, args.window, pids)
-            with _Listeners(base_url, args.sse_clients) as listeners:
-                time.sleep(2.0)    # every client connected and past its first snapshot
-                round_with, cpu_with = _round_ms(session, args.window, pids)
-                connected, events = listeners.connected, listeners.events
+            for _ in range(args.pairs):
+                alone.append(_round_ms(session, args.window, pids))
+                with _Listeners(base_url, args.sse_clients) as listeners:
+                    time.sleep(2.0)    # every client connected and past its first snapshot
+                    with_sse.append(_round_ms(session, args.window, pids))
+                    connected = min(connected, listeners.connected)
+                    events += listeners.events
+        round_alone, cpu_alone = _mean_windows(alone)
+        round_with, cpu_with = _mean_windows(with_sse)
     with orders.lock:
         latencies = [1000 * (orders.arrived[j] - t) for j, t in submitted.items()
                      if j in orders.arrived]
@@ -269,6 +287,14 @@ def _measure(args: argparse.Namespace, endpoint: str, base_url: str,
                     submitted=len(submitted), round_alone_ms=round_alone,
                     round_with_sse_ms=round_with, sse_connected=connected, sse_events=events,
                     agvs_listed=agvs_listed, cpu_alone=cpu_alone, cpu_with_sse=cpu_with)
+
+
+def _mean_windows(windows: list[tuple[float, dict[str, float]]]) -> tuple[float, dict[str, float]]:
+    """The mean round time (ms) and CPU (% of one core per process) of several windows."""
+    rounds = [r for r, _ in windows]
+    names = windows[0][1] if windows else {}
+    return (statistics.fmean(rounds) if rounds else float("nan"),
+            {n: statistics.fmean(c[n] for _, c in windows) for n in names})
 
 
 def _met(ok: bool) -> str:

@@ -10,8 +10,8 @@ From one run on loopback (router, dispatcher and a load generator as separate pr
 - **submit -> order**: from just before a job-API submission leaves this process to the
   arrival here of the order the dispatcher sends for it (a subscriber on every AGV's
   order topic), p50 and p99, measured during the same window. Goal: p99 under 20 ms. The
-  dispatcher runs with ``--round-period 0`` so that a round may follow every submission
-  (the default 2 s period batches jobs on purpose, and would measure itself).
+  dispatcher runs as a site runs it, with its default round period: a submission's round
+  runs at once whatever the period (which paces the rounds the AGVs' states call for).
 
 The peer is the floor under the latency: a bare zenoh query round trip through the same
 router to a queryable that answers at once.
@@ -182,7 +182,7 @@ def run(args: argparse.Namespace, out: TextIO = sys.stdout) -> int:
                 mqtt = ["--mqtt", broker_at, "--vendor", str(args.agvs),
                         "--vendor-manufacturer", "agvfleet"]
             dispatcher = launcher.start(
-                "dispatcher", ["dispatcher", str(site), "--clock", "wall", "--round-period", "0",
+                "dispatcher", ["dispatcher", str(site), "--clock", "wall",
                                "--agvs", str(args.agvs),
                                "--store", str(folder / "jobs.db"), "--connect", endpoint,
                                *mqtt],

@@ -164,6 +164,11 @@ def _api(r: Record) -> list[str]:
          f"{r['sse_connected']} clients (goal rise <= {100 * g['round_rise']:.0f} %: "
          f"{_met(g['round_met'])})"],
     ]
+    alone, with_sse = r.get("cpu_alone_percent"), r.get("cpu_with_sse_percent")
+    if alone and with_sse:
+        rows.append(["CPU, % of one core, alone -> with the clients", ", ".join(
+            f"{name} {_num(alone[name], 0)} -> {_num(with_sse[name], 0)}"
+            for name in sorted(alone))])
     return ["Router, dispatcher, a load generator and `agvfleet api` as processes on "
             "loopback.", "", *_table(["figure", "value"], rows), ""]
 
