@@ -58,16 +58,18 @@ def test_up_refuses_bad_options_in_one_line(procs: ProcessPool, bad: list[str]) 
     assert "agvfleet up: " in text and "Traceback" not in text
 
 
-def _command_lines_naming(text: str) -> list[int]:
-    """The pids of this machine's processes whose command line holds ``text``."""
+def _children_of(parent: int) -> list[int]:
+    """The pids of this machine's live processes whose parent is ``parent``."""
     pids = []
     for entry in Path("/proc").iterdir():
         if entry.name.isdigit():
             try:
-                if text.encode() in (entry / "cmdline").read_bytes():
-                    pids.append(int(entry.name))
+                # stat is "pid (comm) state ppid ...": comm may hold spaces, so after ')'
+                fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
             except OSError:
                 continue
+            if int(fields[1]) == parent and fields[0] != "Z":
+                pids.append(int(entry.name))
     return pids
 
 
@@ -75,7 +77,7 @@ def test_up_stops_every_process_on_ctrl_c_and_still_reports(procs: ProcessPool) 
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     up = agvfleet(procs, "up", "up", SITE, "--agvs", "1", "--duration", "36000",
                   "--endpoint", endpoint, "--json", ready=r"\[up\] t = ")
-    children = set(_command_lines_naming(endpoint)) - {up.pid}
+    children = _children_of(up.pid)
     assert len(children) == 4                             # router, dispatcher, agent, world
     up.signal(signal.SIGINT)
     assert up.popen.wait(120) == 0, up.describe()
@@ -83,4 +85,4 @@ def test_up_stops_every_process_on_ctrl_c_and_still_reports(procs: ProcessPool) 
     kpis = json.loads(next(ln for ln in reversed(text.splitlines()) if ln.startswith("{")))
     assert 0 < kpis["sim_seconds"] < 36000 and kpis["agvs"] == 1
     assert "stopping: the world first" in text
-    assert _command_lines_naming(endpoint) == []
+    assert not any(Path(f"/proc/{pid}").exists() for pid in children)
