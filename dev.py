@@ -101,7 +101,8 @@ def main(argv: list[str]) -> int:
             [str(BIN / "ruff"), "check", "."],
             [str(BIN / "mypy")],
             [str(BIN / "lint-imports")],
-            [str(PYTHON), "-m", "pytest", "-n", "2", *rest],
+            # worksteal: a worker that runs out of tests takes some of the other's long ones
+            [str(PYTHON), "-m", "pytest", "-n", "2", "--dist", "worksteal", *rest],
         ):
             status = run(step)
             if status != 0:

@@ -125,7 +125,8 @@ def _partitioned(fleet: Fleet, proxy: TcpProxy, seconds: float, *,
     return mark, lost_at, time.monotonic()
 
 
-@pytest.mark.parametrize("seconds", [10.0, 60.0])
+# the 60 s partition runs with the slow tests (pytest -m slow): it adds a minute of waiting
+@pytest.mark.parametrize("seconds", [10.0, pytest.param(60.0, marks=pytest.mark.slow)])
 def test_an_agent_partitioned_before_its_pick_is_replaced_and_the_job_done_once(
     procs: ProcessPool, endpoint: str, tmp_path: Path, proxies: dict[str, TcpProxy],
     seconds: float,
