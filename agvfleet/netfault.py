@@ -23,11 +23,12 @@ from __future__ import annotations
 import contextlib
 import heapq
 import itertools
-import re
 import socket
 import threading
 import time
 from types import TracebackType
+
+from fleet.transport import TransportConfigError, parse_endpoint
 
 __all__ = ["TcpProxy", "router_address"]
 
@@ -89,12 +90,17 @@ class _Pipe:
 
 def router_address(endpoint: str) -> tuple[str, int]:
     """(host, port) of a loopback TCP zenoh endpoint ``tcp/127.0.0.1:PORT``; ValueError for
-    any other kind."""
-    match = re.fullmatch(r"tcp/(127(?:\.\d{1,3}){3}):(\d{1,5})", endpoint)
-    if match is None:
+    any other kind (the proxy itself listens on 127.0.0.1, so IPv4 only)."""
+    try:
+        parsed = parse_endpoint(endpoint)
+    except TransportConfigError:
+        parsed = None
+    if parsed is None or parsed.protocol != "tcp" or parsed.host is None or \
+            parsed.port is None or not parsed.is_loopback or ":" in parsed.host or \
+            parsed.host == "localhost":
         raise ValueError(f"a network fault proxy needs a loopback TCP endpoint "
                          f"(tcp/127.0.0.1:PORT), got {endpoint!r}")
-    return match.group(1), int(match.group(2))
+    return parsed.host, parsed.port
 
 
 def _close(sock: socket.socket) -> None:
