@@ -48,6 +48,9 @@ BENCHMARKS: tuple[Benchmark, ...] = (
     Benchmark("fleet", "agvfleet.bench.fleet",
               "throughput, lead time and utilisation against fleet size, with and without "
               "traffic coordination, on both bundled sites"),
+    Benchmark("observers", "agvfleet.bench.observers",
+              "a lockstep fleet alone and beside a slow and a hung outside subscriber: "
+              "digest, KPIs and wall time, ten rounds"),
 )
 
 

@@ -211,9 +211,31 @@ def _fleet(r: Record) -> list[str]:
                     rows), ""]
 
 
+def _observers(r: Record) -> list[str]:
+    rounds = len(r["rounds"])
+    rows = []
+    for variant, f in r["summary"].items():
+        ratio = ("-" if variant == "alone" else
+                 f"{f['wall_ratio_median']:.2f} ({f['wall_ratio_min']:.2f}-"
+                 f"{f['wall_ratio_max']:.2f})")
+        messages = [x[variant]["messages"] for x in r["rounds"]]
+        taken = "-" if None in messages else f"{min(messages)}-{max(messages)}"
+        rows.append([variant, f"{f['same']}/{rounds}", _num(f["wall_median_s"], 1), ratio,
+                     taken])
+    return [f"{rounds} rounds, each the run alone, beside the slow outsider and beside the hung "
+            f"one, in a row; {r['jobs_completed']} jobs done per run, trajectory digest "
+            f"`{r['trajectory_digest'][:16]}...`. Wall time: up's start to its exit.", "",
+            *_table(["run", "same digest and KPIs as alone", "wall median s",
+                     "wall against alone, median (min-max)", "messages the outsider took"],
+                    rows), "",
+            f"Goals: every run the digest and KPIs of the run alone: {_met(r['goals']['same'])}; "
+            f"wall time beside an outsider within 10 % of the run alone (median): "
+            f"{_met(r['goals']['wall'])}.", ""]
+
+
 _RENDER: dict[str, Callable[[Record], list[str]]] = {
     "planner": _planner, "dwa": _dwa, "transport": _transport, "api": _api, "sim": _sim,
-    "fleet": _fleet}
+    "fleet": _fleet, "observers": _observers}
 
 
 def render(records: Sequence[Record], note: str = "") -> str:

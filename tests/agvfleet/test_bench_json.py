@@ -76,6 +76,27 @@ def test_the_document_has_a_table_per_benchmark_and_the_machine_once(tmp_path: P
     assert "| printing-factory | x4 | 5 | reactive | 112.0 |" in text
 
 
+def test_the_observers_table_counts_equal_runs_and_the_wall_ratios(tmp_path: Path) -> None:
+    def variant(same: int, wall: float, ratio: float) -> dict[str, float]:
+        return {"same": same, "wall_median_s": wall, "wall_ratio_median": ratio,
+                "wall_ratio_min": ratio - 0.05, "wall_ratio_max": ratio + 0.1}
+    folder = tmp_path / "benchmarks"
+    rounds = [{"alone": {"wall_s": 50.0, "messages": None, "same_as_alone": True},
+               "slow": {"wall_s": 52.0, "messages": m, "same_as_alone": True},
+               "hung": {"wall_s": 49.0, "messages": 1, "same_as_alone": True}}
+              for m in (2400, 2610)]
+    _write(folder, "observers", {
+        "rounds": rounds, "jobs_completed": 5, "trajectory_digest": "ab" * 32,
+        "summary": {"alone": variant(2, 50.0, 1.0), "slow": variant(2, 52.0, 1.04),
+                    "hung": variant(1, 49.0, 0.98)},
+        "goals": {"same": False, "wall": True}})
+    text = render(load_records(folder))
+    assert "| slow | 2/2 | 52.0 | 1.04 (0.99-1.14) | 2400-2610 |" in text
+    assert "| hung | 1/2 | 49.0 | 0.98 (0.93-1.08) | 1-1 |" in text
+    assert "| alone | 2/2 | 50.0 | - | - |" in text
+    assert "digest and KPIs of the run alone: missed" in text
+
+
 def test_the_command_writes_the_file_and_refuses_what_is_no_record(tmp_path: Path,
                                                                   capsys: pytest.CaptureFixture[
                                                                       str]) -> None:

@@ -179,6 +179,8 @@ def test_a_closed_pipe_ends_quietly() -> None:
     (["up", "--dispatcher-latency", "100ms", "--endpoint", "tcp/[::1]:7447"],
      "agvfleet up: --dispatcher-latency: a network fault proxy needs a loopback TCP endpoint "
      "(tcp/127.0.0.1:PORT), got 'tcp/[::1]:7447'"),
+    (["bench", "observers", "--rounds", "0"],
+     "agvfleet bench: --rounds and --agvs must be at least 1"),
     (["campaign", "--minutes", "5"], "agvfleet: unrecognized arguments: --minutes"),
     (["job", "list", "--limit", "x"], "agvfleet job list: argument --limit: invalid int"),
     (["job", "submit", "--pickup", "RS3", "--dropoff", "CUT-in", "--priority", "11"],

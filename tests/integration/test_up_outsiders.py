@@ -49,7 +49,7 @@ def test_slow_and_hung_outsiders_change_nothing_in_the_fleet(procs: ProcessPool)
     # outlast up's bound on an agent's start); the two simulations then run side by side
     alone.wait_for_log(r"world in lockstep", timeout_s=RUN_BOUND_S)
     beside = _up(procs, "up-watched", watched)
-    outsiders = [procs.start_python("outsider", "tests.integration.outsider", "--connect",
+    outsiders = [procs.start_python("outsider", "agvfleet.bench.outsider", "--connect",
                                     watched, "--mode", mode) for mode in ("slow", "hung")]
     for outsider in outsiders:
         outsider.wait_for_log(r"ready: outsider", timeout_s=OUTSIDER_BOUND_S)

@@ -1,14 +1,16 @@
-"""An outside zenoh client that watches the fleet and keeps up badly: a test helper process.
+"""An outside zenoh client that watches the fleet and keeps up badly: a process for
+``agvfleet bench observers`` and the tests.
 
-    python -m tests.integration.outsider --connect tcp/127.0.0.1:7447 --mode slow
-    python -m tests.integration.outsider --connect tcp/127.0.0.1:7447 --mode hung
+    python -m agvfleet.bench.outsider --connect tcp/127.0.0.1:7447 --mode slow
+    python -m agvfleet.bench.outsider --connect tcp/127.0.0.1:7447 --mode hung
 
-It subscribes to ``uagv/v2/**`` (as a monitoring tool that checks every VDA 5050 message
-would) and logs ``ready: outsider`` once the subscription is declared. ``slow``: its
-callback takes ``--delay-ms`` (20 ms by default) per message; ``hung``: its callback never
-returns after the first message (a frozen viewer). Either way it reads far fewer messages
-than a lockstep fleet sends, so the router's queue toward it fills. It logs ``first
-message on KEY`` when the first one comes, and runs until SIGTERM.
+It subscribes to ``--key`` (``uagv/v2/**`` by default, as a monitoring tool that checks
+every VDA 5050 message would; ``**`` for everything the fleet sends) and logs ``ready:
+outsider`` once the subscription is declared. ``slow``: its callback takes ``--delay-ms``
+(20 ms by default) per message; ``hung``: its callback never returns after the first message
+(a frozen viewer). Either way it reads far fewer messages than a lockstep fleet sends, so the
+router's queue toward it fills. It logs ``first message on KEY`` when the first one comes,
+and ``stopping after N messages`` on SIGTERM.
 ``--user``/``--password-file`` log it in to a router that asks for a password.
 """
 
@@ -25,7 +27,7 @@ from types import FrameType
 
 import zenoh
 
-from fleet.transport import Credentials, make_config, open_session, wait_for_router
+from fleet.transport import Credentials, make_config, open_session, undeclare, wait_for_router
 
 __all__ = ["main"]
 
@@ -82,7 +84,7 @@ def main(argv: list[str] | None = None) -> int:
             # the callback thread never returns: leave without undeclaring (it would wait)
             sys.stdout.flush()
             os._exit(0)
-        subscriber.undeclare()
+        undeclare(subscriber)
     return 0
 
 
