@@ -75,6 +75,13 @@ def register(sub: Any) -> None:
                         f"{DEFAULT_INTERFACE})")
     p.add_argument("--vda-version", choices=tuple(VERSIONS), default="2.1",
                    help="with --mqtt: the VDA 5050 version it speaks (default: 2.1)")
+    p.add_argument("--vehicle-connect", metavar="ENDPOINT", default=None,
+                   help="the simulator only: reach the world's vehicle (its commands and "
+                        "observations) through this endpoint on a session of its own, and "
+                        "the fleet (master control, other AGVs) through --connect; so that "
+                        "a network drill slows the fleet's link and not the link between "
+                        "the agent and its drive, which share a computer on a real AGV "
+                        "(default: the one session of --connect)")
     add_connection_arguments(p)
     p.set_defaults(func=run)
 
@@ -108,8 +115,11 @@ def run(args: argparse.Namespace) -> int:
         session = stack.enter_context(node_session(
             connect=args.connect, config_file=args.config, name=name,
             allow_remote=args.allow_remote))
-        vehicle = stack.enter_context(SimVehicle(session, site=site.name, serial=args.serial,
-                                                 name=name))
+        vehicle_session = session if args.vehicle_connect is None else stack.enter_context(
+            node_session(connect=[args.vehicle_connect], config_file=None,
+                         name=f"{name} vehicle", allow_remote=args.allow_remote))
+        vehicle = stack.enter_context(SimVehicle(vehicle_session, site=site.name,
+                                                 serial=args.serial, name=name))
         node = AgentNode(session, controller, vehicle, site=site.name, radius_of=radii,
                          config=NodeConfig(state_period_s=args.state_period),
                          traffic=traffic, link=link)

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import threading
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
@@ -81,17 +81,19 @@ def start_fleet(procs: ProcessPool, endpoint: str, tmp_path: Path, *,
                 speedup: float = 10.0, releases: bool = False, duration: float = 3600.0,
                 seed: int = 1, world: bool = True,
                 connect: Mapping[str, str] | None = None,
-                report: Path | None = None, site: str = SITE) -> Fleet:
+                report: Path | None = None, site: str = SITE,
+                agent_args: Sequence[str] = ()) -> Fleet:
     """Router, dispatcher (sim clock), agents and world, each once ready; ``connect`` names
     the processes that reach the router another way (through a proxy) and that way; the
-    world writes its KPIs to ``report`` as it stops."""
+    world writes its KPIs to ``report`` as it stops; ``agent_args`` go to every agent."""
     procs.start_router(endpoint)
     fleet = Fleet(procs, endpoint, tmp_path / "jobs.db", len(agents),
                   dispatcher=None,  # type: ignore[arg-type]
                   agents={}, connect=dict(connect or {}), site=site)
     fleet.start_dispatcher()
     started = {s: agvfleet(procs, f"agent-{s}", "agent", "--serial", s, "--site", site,
-                           "--agvs", str(len(agents)), "--connect", fleet.endpoint_of(s))
+                           "--agvs", str(len(agents)), "--connect", fleet.endpoint_of(s),
+                           *agent_args)
                for s in agents}
     for process in started.values():
         process.wait_for_log(r"ready: agent", timeout_s=READY_S)

@@ -6,10 +6,10 @@ stopped process.
 In the simulator an agent's vehicle is in the world process and its commands go through the
 router too: a partitioned agent's vehicle gets no command and stops once the router has
 dropped the agent (its 2 s lease), as a real AGV's drive stops when its controller goes
-silent. For the same reason latency is added to the dispatcher's link, which every message
-between master and agents crosses, and not to the agents' own: on a real AGV the agent
-and its drive share a computer, and 200 ms between them would be a broken vehicle, not a
-slow network.
+silent. Latency on every link is added the way a real site has it: the dispatcher's and
+each agent's link to the fleet are slow, while each agent reaches its vehicle on a session
+of its own (``agent --vehicle-connect``) that is not: on a real AGV the agent and its drive
+share a computer, and 200 ms between them would be a broken vehicle, not a slow network.
 """
 
 from __future__ import annotations
@@ -205,12 +205,19 @@ def test_a_dispatcher_partitioned_from_everyone_finds_the_fleet_as_it_left_it(
     assert states.count("PICKING") == 1 and "QUEUED" not in states[1:], states
 
 
-def test_200_ms_between_the_dispatcher_and_the_fleet_is_slow_not_lost(
+# a bound for the two drives 200 ms late on a busy 2-core box, s
+@pytest.mark.timeout(600)
+def test_200_ms_on_every_link_of_the_fleet_is_slow_not_lost(
     procs: ProcessPool, endpoint: str, tmp_path: Path, proxies: dict[str, TcpProxy],
 ) -> None:
-    # every message between the dispatcher and anyone 200 ms late, each way
-    proxies["dispatcher"].latency_s = 0.2
-    fleet = _fleet(procs, endpoint, tmp_path, proxies)
+    # the dispatcher's link and each agent's link to the fleet 200 ms late, each way; the
+    # agents reach their vehicles directly
+    for name in ("dispatcher", *_AGENTS):
+        proxies[name].latency_s = 0.2
+    fleet = start_fleet(procs, endpoint, tmp_path, agents=_AGENTS, speedup=5.0,
+                        connect={name: p.endpoint for name, p in proxies.items()},
+                        report=tmp_path / "kpis.json",
+                        agent_args=("--vehicle-connect", endpoint))
     with client(endpoint) as session, JobWatch(session) as jobs:
         mark = len(fleet.dispatcher.log_text())
         first = submit(session, "RS1", "P1-feed")
