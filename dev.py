@@ -101,8 +101,10 @@ def main(argv: list[str]) -> int:
             [str(BIN / "ruff"), "check", "."],
             [str(BIN / "mypy")],
             [str(BIN / "lint-imports")],
-            # worksteal: a worker that runs out of tests takes some of the other's long ones
-            [str(PYTHON), "-m", "pytest", "-n", "2", "--dist", "worksteal", *rest],
+            # worksteal: a worker that runs out of tests takes some of the other's long ones;
+            # the 25 slowest are listed at the end, to see where the suite's time goes
+            [str(PYTHON), "-m", "pytest", "-n", "2", "--dist", "worksteal", "--durations=25",
+             *rest],
         ):
             status = run(step)
             if status != 0:
