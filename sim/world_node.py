@@ -15,7 +15,10 @@ Two modes:
   taking part agent's command k (which each agent sends after the dispatcher's messages of
   tick k are applied). One seed, site and fleet give the KPIs of ``agvfleet sim``.
 - ``realtime``: the world steps every ``dt / speedup`` wall seconds and holds each AGV's
-  last command; agents and dispatcher run freely.
+  last command for up to ``command_timeout_s`` of site time; agents and dispatcher run
+  freely. A command older than that is dropped and the vehicle brakes (its drive's limits),
+  as a real AGV's drive stops when its controller falls silent: an agent that is late (short
+  of CPU, or hung) does not drive on blind on an arc it chose for one step.
 
 A missing agent (lockstep): one whose liveliness token is gone (killed: at once; hung: after
 its 2 s lease) is left out at once (its vehicle gets no command and stops) and taken back when
@@ -116,7 +119,9 @@ class WorldNodeConfig:
     speedup: site seconds per wall second (realtime). dt: the step, s. duration_s: site time
     to run. releases: submit the production plan's jobs. agent_wait_s: a lockstep tick's
     wait for an agent's command. start_timeout_s: the wait for every participant at start.
-    policy, coordination: labels of the KPI record (the dispatcher's settings).
+    command_timeout_s: realtime, the site time a vehicle keeps driving on its agent's last
+    command before it brakes. policy, coordination: labels of the KPI record (the
+    dispatcher's settings).
     dispatcher: agvfleet's dispatcher is there (False: the agents' master control is another
     one, over MQTT; it is not waited for, and there are no releases).
     """
@@ -130,6 +135,7 @@ class WorldNodeConfig:
     releases: bool = True
     agent_wait_s: float = 30.0
     start_timeout_s: float = 60.0
+    command_timeout_s: float = 0.5
     manufacturer: str = "agvfleet"
     policy: str = "hungarian"
     coordination: bool = True
@@ -140,7 +146,8 @@ class WorldNodeConfig:
             raise ValueError("the production plan's releases need agvfleet's dispatcher")
         if self.agvs < 1:
             raise ValueError(f"the world needs at least one AGV, got {self.agvs}")
-        for name in ("speedup", "dt", "duration_s", "agent_wait_s", "start_timeout_s"):
+        for name in ("speedup", "dt", "duration_s", "agent_wait_s", "start_timeout_s",
+                     "command_timeout_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a positive number, got {value}")
@@ -335,16 +342,22 @@ class WorldNode:
         self._publish_tick(result, step=False)
         next_wall = time.monotonic() + period
         next_progress = _PROGRESS_S
+        # a command answers the observation of its tick; older than this many ticks, it is
+        # stale (a tolerance of 1e-9 so that 0.5 s at 0.1 s is 5 ticks, not 4)
+        stale_after = math.floor(cfg.command_timeout_s / cfg.dt + 1e-9)
+        stale_steps = 0
         while result.t < cfg.duration_s - 1e-9 and not stop.is_set():
             stop.wait(max(next_wall - time.monotonic(), 0.0))
             now = time.monotonic()
             # fall behind by at most one period: a slow step is not made up for later
             next_wall = max(next_wall + period, now)
             with self._cond:
-                held = {s: (c.v, c.w) for s, c in self._commands.items()
-                        if self._agent_alive(s)}
+                alive = {s: c for s, c in self._commands.items() if self._agent_alive(s)}
                 busy = [bool(self._commands[s].busy) if s in self._commands else False
                         for s in self.ids]
+            held = {s: (c.v, c.w) for s, c in alive.items()
+                    if result.tick - c.tick <= stale_after}
+            stale_steps += len(alive) - len(held)
             result = self.world.step(held)
             self._integrate(result)
             self.ledger.count_busy(busy)
@@ -353,6 +366,9 @@ class WorldNode:
             if result.t >= next_progress - 1e-9:
                 next_progress += _PROGRESS_S
                 self._progress(result)
+        if stale_steps:
+            log.info("%s: %d vehicle steps braked on a command older than %g s (an agent late)",
+                     self.name, stale_steps, cfg.command_timeout_s)
         return result
 
     # ================================================================ each tick

@@ -67,6 +67,9 @@ def register(sub: Any) -> None:
                    help="the fleet runs without traffic coordination, for the KPI record")
     p.add_argument("--agent-wait", type=duration_arg, default="30s", metavar="TIME",
                    help="lockstep: how long a tick waits for a live agent")
+    p.add_argument("--command-timeout", type=duration_arg, default="500ms", metavar="TIME",
+                   help="realtime: site time a vehicle drives on its agent's last command "
+                        "before it brakes, as a drive stops when its controller falls silent")
     p.add_argument("--start-timeout", type=duration_arg, default="1m", metavar="TIME",
                    help="how long to wait for the dispatcher and the agents")
     p.add_argument("--report", type=Path, default=None, metavar="FILE.json",
@@ -86,7 +89,8 @@ def run(args: argparse.Namespace) -> int:
                              speedup=args.speedup, duration_s=args.duration,
                              releases=not (args.no_releases or args.no_dispatcher),
                              dispatcher=not args.no_dispatcher, agent_wait_s=args.agent_wait,
-                             start_timeout_s=args.start_timeout, policy=args.policy,
+                             start_timeout_s=args.start_timeout,
+                             command_timeout_s=args.command_timeout, policy=args.policy,
                              coordination=not args.no_coordination)
     with stop_on_signals("world") as stop, node_session(
             connect=args.connect, config_file=args.config, name="world",
