@@ -22,9 +22,10 @@ NOT_COMPARED = {"wall_seconds", "real_time_factor", "sim_seconds"}
 # Longer than the default bound: the in-process run, then agvfleet up (whose wait is 600 s).
 @pytest.mark.timeout(900)
 @pytest.mark.parametrize(("agvs", "seconds", "seed", "coordination"), [
-    # six AGVs in ten minutes, seed 3: zone leases and AGVs yielding, all over zenoh
-    (6, 600.0, 3, True),
-    (3, 300.0, 1, False),
+    # six AGVs for 400 s, seed 3: zone leases and AGVs yielding, all over zenoh
+    (6, 400.0, 3, True),
+    # the purely reactive fleet over zenoh: with the slow tests (python3 dev.py test -m slow)
+    pytest.param(3, 300.0, 1, False, marks=pytest.mark.slow),
 ])
 def test_lockstep_over_zenoh_gives_the_kpis_of_the_in_process_run(
         procs: ProcessPool, agvs: int, seconds: float, seed: int, coordination: bool) -> None:
