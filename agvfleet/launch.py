@@ -147,12 +147,19 @@ class Launcher:
     def start(self, name: str, args: Sequence[str], *, ready: str | None = None,
               ready_timeout_s: float = 60.0, env: dict[str, str] | None = None) -> Launched:
         """Start ``agvfleet ARGS`` as ``name``; wait for ``ready`` in its log if given."""
+        return self.start_program(name, [*AGVFLEET, *args], ready=ready,
+                                  ready_timeout_s=ready_timeout_s, env=env)
+
+    def start_program(self, name: str, argv: Sequence[str], *, ready: str | None = None,
+                      ready_timeout_s: float = 60.0,
+                      env: dict[str, str] | None = None) -> Launched:
+        """Start any program ``argv`` as ``name``, as :meth:`start` does ``agvfleet``."""
         self.log_dir.mkdir(parents=True, exist_ok=True)
         log_path = self.log_dir / f"{name}.log"
         log_file = log_path.open("wb")
-        argv = [*AGVFLEET, *args]
-        popen = popen_in_own_group(argv, log_file, env=env)
-        launched = Launched(name, argv, log_path, popen, log_file)
+        command = list(argv)
+        popen = popen_in_own_group(command, log_file, env=env)
+        launched = Launched(name, command, log_path, popen, log_file)
         self.processes.append(launched)
         if ready is not None:
             launched.wait_ready(ready, timeout_s=ready_timeout_s)

@@ -26,12 +26,12 @@ import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, TextIO
+from typing import Any, NoReturn, TextIO
 
 from agvfleet.bench.jsonout import add_json_argument, write_json
 from agvfleet.cli import UserError
 from agvfleet.commands.durations import duration_arg, format_duration
-from agvfleet.launch import Launched, Launcher, free_endpoint, popen_in_own_group
+from agvfleet.launch import Launched, Launcher, free_endpoint
 
 __all__ = ["add_arguments", "run"]
 
@@ -73,28 +73,24 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_json_argument(parser)
 
 
-def _fail(message: str) -> None:
+def _fail(message: str) -> NoReturn:
     raise UserError(message)
 
 
 def _start_outsider(launcher: Launcher, mode: str, endpoint: str, args: argparse.Namespace
                     ) -> Launched:
-    """The outside subscriber process, started beside the run's launcher."""
-    log_path = launcher.log_dir / f"outsider-{mode}.log"
-    log_file = log_path.open("wb")
-    argv = [sys.executable, "-m", "agvfleet.bench.outsider", "--connect", endpoint,
-            "--mode", mode, "--key", args.key, "--delay-ms", f"{args.delay_ms:g}"]
-    launched = Launched(f"outsider-{mode}", argv, log_path,
-                        popen_in_own_group(argv, log_file), log_file)
-    launcher.processes.append(launched)
-    return launched
+    """The outside subscriber process, one of the run's launcher's."""
+    return launcher.start_program(
+        f"outsider-{mode}", [sys.executable, "-m", "agvfleet.bench.outsider", "--connect",
+                             endpoint, "--mode", mode, "--key", args.key, "--delay-ms",
+                             f"{args.delay_ms:g}"])
 
 
 def _messages(outsider: Launched) -> int:
     match = re.search(r"stopping after (\d+) messages", outsider.log_text())
     if match is None:
         _fail(f"the outsider did not say how many messages it took\n{outsider.tail()}")
-    return int(match.group(1)) if match else 0
+    return int(match.group(1))
 
 
 def _one_run(variant: str, args: argparse.Namespace, log_dir: Path) -> _Run:

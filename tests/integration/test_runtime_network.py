@@ -80,10 +80,10 @@ def proxies(endpoint: str) -> Iterator[dict[str, TcpProxy]]:
 
 
 def _fleet(procs: ProcessPool, endpoint: str, tmp_path: Path,
-           proxies: dict[str, TcpProxy]) -> Fleet:
+           proxies: dict[str, TcpProxy], *agent_args: str) -> Fleet:
     return start_fleet(procs, endpoint, tmp_path, agents=_AGENTS, speedup=5.0,
                        connect={name: p.endpoint for name, p in proxies.items()},
-                       report=tmp_path / "kpis.json")
+                       report=tmp_path / "kpis.json", agent_args=agent_args)
 
 
 def _agv_contacts(fleet: Fleet, tmp_path: Path) -> int:
@@ -214,10 +214,7 @@ def test_200_ms_on_every_link_of_the_fleet_is_slow_not_lost(
     # agents reach their vehicles directly
     for name in ("dispatcher", *_AGENTS):
         proxies[name].latency_s = 0.2
-    fleet = start_fleet(procs, endpoint, tmp_path, agents=_AGENTS, speedup=5.0,
-                        connect={name: p.endpoint for name, p in proxies.items()},
-                        report=tmp_path / "kpis.json",
-                        agent_args=("--vehicle-connect", endpoint))
+    fleet = _fleet(procs, endpoint, tmp_path, proxies, "--vehicle-connect", endpoint)
     with client(endpoint) as session, JobWatch(session) as jobs:
         mark = len(fleet.dispatcher.log_text())
         first = submit(session, "RS1", "P1-feed")
