@@ -85,9 +85,14 @@ def test_the_deployed_broker_configuration_holds(procs: ProcessPool, tmp_path: P
     try:
         rogue.publish(VdaAddress("robotico", "agv-06").topic(Subtopic.ORDER), b"forged", qos=1)
         # one client's messages are handled in order: once its own state is through, the
-        # forged order was judged (and, were it let through, queued for agv-06 first)
-        rogue.publish(VdaAddress("acme", "agv-05").topic(Subtopic.STATE), b"{}", qos=1)
-        assert judged.wait(10.0)
+        # forged order was judged (and, were it let through, queued for agv-06 first). The
+        # state goes again until the master sees one: connect does not wait for the broker
+        # to confirm the master's subscription, so a first state may come before it
+        for _ in range(20):
+            rogue.publish(VdaAddress("acme", "agv-05").topic(Subtopic.STATE), b"{}", qos=1)
+            if judged.wait(0.5):
+                break
+        assert judged.is_set()
         master.publish(VdaAddress("robotico", "agv-06").topic(Subtopic.ORDER), b"real", qos=1)
         assert arrived.wait(10.0)
         assert got == [b"real"]
