@@ -12,11 +12,12 @@ from __future__ import annotations
 
 import math
 import statistics
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import numpy.typing as npt
 
 from agvfleet.reports.paper import (
     BarPanel,
@@ -33,6 +34,7 @@ from agvfleet.reports.paper import (
 )
 from planner.dwa import DwaConfig
 from sim.paper.experiments import (
+    MET_WITHIN_M,
     RADIUS,
     RANDOM_CONTROLLERS,
     Layout,
@@ -40,6 +42,7 @@ from sim.paper.experiments import (
     RunRow,
     TrialRow,
     layouts,
+    obstacles_met,
     paper_scenario,
     random_study,
     table1,
@@ -304,6 +307,24 @@ def _by_trial(rows: list[TrialRow], size: int, ctl: str) -> dict[int, TrialRow]:
     return {r.trial: r for r in rows if r.size == size and r.controller == ctl}
 
 
+def _polyline_m(points: npt.NDArray[np.float64]) -> float:
+    """The length (m) of a polyline of (N, 2) points."""
+    return float(np.hypot(*np.diff(points, axis=0).T).sum()) if len(points) > 1 else 0.0
+
+
+def _met(rows: Iterable[TrialRow]) -> tuple[int, int]:
+    """The unknown discs and the movers met on the way, summed over ``rows``."""
+    discs = movers = 0
+    for r in rows:
+        discs += r.discs_met
+        movers += r.movers_met
+    return discs, movers
+
+
+def _median(xs: Sequence[float]) -> float:
+    return statistics.median(xs) if xs else math.nan
+
+
 def _mean(xs: Sequence[float]) -> float:
     return statistics.fmean(xs) if xs else math.nan
 
@@ -359,20 +380,33 @@ def _study_tables(rows: list[TrialRow]) -> tuple[Table, Table, BarPanel, list[Sc
             fl, ol = [fus[t].length_m for t in both], [oth[t].length_m for t in both]
             ft, ot = [fus[t].time_s for t in both], [oth[t].time_s for t in both]
             faster = sum(a <= b for a, b in zip(ft, ot, strict=True))
+            met_f = _met(fus[t] for t in both)
+            met_o = _met(oth[t] for t in both)
             pair_body.append((f"{size} x {size}", f"fusion vs {other}", str(len(both)),
                               _f(_mean(fl)), _f(_mean(ol)), pct(_mean(fl), _mean(ol)),
+                              _f(_median(fl)), _f(_median(ol)), pct(_median(fl), _median(ol)),
                               _f(_mean(ft), 1), _f(_mean(ot), 1), pct(_mean(ft), _mean(ot)),
-                              f"{faster} of {len(both)}"))
+                              _f(_median(ft), 1), _f(_median(ot), 1),
+                              pct(_median(ft), _median(ot)), f"{faster} of {len(both)}",
+                              f"{met_f[0]} + {met_f[1]}", f"{met_o[0]} + {met_o[1]}"))
             key = f"{other}, {size} x {size}"
             lengths[key] = (ol, fl)
             times[key] = (ot, ft)
     paired = Table("Random maps, paired: the fusion and each DWA on the maps where both "
                    "succeeded",
-                   ("maps", "pair", "maps both succeeded", "fusion length (m)",
-                    "other length (m)", "fusion vs other (length)", "fusion time (s)",
-                    "other time (s)", "fusion vs other (time)", "fusion as fast or faster"),
+                   ("maps", "pair", "maps both succeeded", "fusion length (m), mean",
+                    "other length (m), mean", "fusion vs other (mean length)",
+                    "fusion length (m), median", "other length (m), median",
+                    "fusion vs other (median length)", "fusion time (s), mean",
+                    "other time (s), mean", "fusion vs other (mean time)",
+                    "fusion time (s), median", "other time (s), median",
+                    "fusion vs other (median time)", "fusion as fast or faster",
+                    "fusion met (discs + movers)", "other met (discs + movers)"),
                    tuple(pair_body),
-                   "Means over the same maps; fusion vs other: (fusion - other) / other. "
+                   "Means and medians over the same maps; fusion vs other: "
+                   "(fusion - other) / other. Met: the unknown discs and movers whose gap to "
+                   f"the footprint came under {MET_WITHIN_M:g} m on the way, summed over "
+                   "the maps. "
                    "The scatter plots show every pair (below the diagonal: the fusion "
                    "shorter or faster).")
     scatters = [
@@ -524,7 +558,7 @@ def run_all(out_dir: Path, *, maps_per_size: int = 60, seed: int = 1,
                 "three controllers drive the same maps.",
                 tables=(table, paired), figures=("random_study.png", "random_paired.png")),
         Section("Where we differ from the paper",
-                _differences(plans, dwa_rows, t3, study)),
+                _differences(plans, dwa_rows, t3, study, maps)),
     ]
     report = write_markdown(out_dir / "REPORT.md",
                             "Sang et al. (2024), reproduced: improved A* + improved DWA",
@@ -541,8 +575,21 @@ def _way(ours: float, paper: float) -> str:
     return "as in the paper" if ours * paper > 0 else "against the paper"
 
 
+def _met_reason(maps: int, fusion: tuple[int, int], dwa: tuple[int, int]) -> str:
+    """Why the fusion is slower than improved DWA alone where both succeed, measured: the
+    obstacles each met on those maps."""
+    return (f"On these {maps} maps the fusion came within {MET_WITHIN_M:g} m of {fusion[0]} "
+            f"unknown discs and {fusion[1]} movers, improved DWA alone of {dwa[0]} and "
+            f"{dwa[1]}: the discs and movers are placed on and across the fusion's own "
+            "global path, and DWA alone, heading straight for the goal, succeeds on the "
+            "maps where its way misses most of them (the maps paired here). Each one met "
+            "costs the fusion a swerve or a way round, slowing for the turn at 0.7 rad/s "
+            "and accelerating again at 0.4 m/s^2.")
+
+
 def _differences(plans: list[PlanRow], dwa_rows: dict[str, list[RunRow]],
-                 t3: dict[str, list[RunRow]], study: list[TrialRow]) -> str:
+                 t3: dict[str, list[RunRow]], study: list[TrialRow],
+                 maps: dict[str, Layout]) -> str:
     """The comparison section, stated from this run's numbers and the paper's."""
     out = ["Lengths compare directly on map R, which has the paper's path lengths; on maps A "
            "and B only the directions of change compare. Times do not compare in absolute "
@@ -609,6 +656,17 @@ def _differences(plans: list[PlanRow], dwa_rows: dict[str, list[RunRow]],
             f"{_way(fe.time_s - dwa_alone.time_s, -1)}), nearest gap "
             f"{dwa_alone.min_gap_m:.2f} -> {fe.min_gap_m:.2f} m (paper 0.34 -> 0.48 m: "
             f"{_way(fe.min_gap_m - dwa_alone.min_gap_m, 1)}).")
+        if fe.length_m > dwa_alone.length_m or fe.time_s > dwa_alone.time_s:
+            scn = paper_scenario(maps[m], unknown=True, mover=True)
+            fm, dm = obstacles_met(scn, fe), obstacles_met(scn, dwa_alone)
+            planned = ("" if fus.global_path is None else
+                       f"its first global path was {_polyline_m(fus.global_path):.3f} m, ")
+            out.append(
+                f"  Where it is not the paper's way: {planned}it drove {fe.length_m:.3f} m "
+                f"with {fus.replans} replans round what blocked it; it came within "
+                f"{MET_WITHIN_M:g} m of {fm[0]} of the {len(scn.unknown)} unknown discs and "
+                f"{fm[1]} of the {len(scn.movers)} movers, improved DWA alone of {dm[0]} and "
+                f"{dm[1]}.")
     out.append(
         "  Where the fusion is slower than DWA alone it is its speed caps, which the paper "
         "does not have: it slows for every key point of its path (a corner cap from the "
@@ -621,6 +679,25 @@ def _differences(plans: list[PlanRow], dwa_rows: dict[str, list[RunRow]],
                 for c in RANDOM_CONTROLLERS if any(r.controller == c for r in study)}
         out.append(f"- **Random {size} x {size} maps:** success "
                    + ", ".join(f"{v:.0%} for {c}" for c, v in rate.items()) + ".")
+        by_f = _by_trial(study, size, "fusion")
+        by_d = _by_trial(study, size, "improved DWA")
+        paired = [i for i in by_f if i in by_d and by_f[i].success and by_d[i].success]
+        f_med = _median([by_f[i].time_s for i in paired])
+        d_med = _median([by_d[i].time_s for i in paired])
+        if paired and f_med > d_med:
+            out.append(
+                f"  Paired median time: the fusion {f_med:.1f} s against improved DWA's "
+                f"{d_med:.1f} s, against the paper. " + _met_reason(
+                    len(paired), _met(by_f[i] for i in paired),
+                    _met(by_d[i] for i in paired)))
+        f_len = _median([by_f[i].length_m for i in paired])
+        d_len = _median([by_d[i].length_m for i in paired])
+        if paired and f_len > d_len:
+            out.append(
+                f"  Paired median length: the fusion {f_len:.2f} m against improved DWA's "
+                f"{d_len:.2f} m, against the paper: the fusion keeps to its global path and "
+                "plans its way round each disc that blocks it, back onto the path beyond; "
+                "DWA alone, swerving, takes the short way past it and on towards the goal.")
     fus_rows = [r for r in study if r.controller == "fusion"]
     kinds = [k for r in fus_rows for k in r.contacts]
     rest = sum(v <= 0.1 for r in fus_rows for v in r.contact_speeds)

@@ -50,6 +50,7 @@ from sim.paper.maps import (
 from sim.paper.world import Controller, Episode, Mover, Scenario, run_episode
 
 __all__ = [
+    "MET_WITHIN_M",
     "RADIUS",
     "RANDOM_CONTROLLERS",
     "Layout",
@@ -59,6 +60,7 @@ __all__ = [
     "dress",
     "expanded_cells",
     "layouts",
+    "obstacles_met",
     "paper_scenario",
     "planned_path",
     "random_study",
@@ -69,6 +71,8 @@ __all__ = [
 
 #: footprint radius of the AGV in every experiment, m
 RADIUS = 0.3
+#: an obstacle whose gap to the footprint came under this (m) was met on the way
+MET_WITHIN_M = 1.0
 _TIME_REPEATS = 21
 #: the controllers of the random study, in the order they run on each map
 RANDOM_CONTROLLERS = ("fusion", "improved DWA", "traditional DWA")
@@ -144,6 +148,8 @@ class TrialRow:
     time_s: float
     contacts: tuple[str, ...] = ()
     contact_speeds: tuple[float, ...] = ()
+    discs_met: int = 0
+    movers_met: int = 0
 
     @property
     def success(self) -> bool:
@@ -322,6 +328,24 @@ def _random_scenario(rng: np.random.Generator, size: int) -> Scenario | None:
                     name=grid.name)
 
 
+def obstacles_met(scn: Scenario, ep: Episode, *, within_m: float = MET_WITHIN_M
+                  ) -> tuple[int, int]:
+    """How many of the scenario's unknown discs and movers the AGV of ``ep`` came within
+    ``within_m`` of (gap between the footprint's edge and the obstacle's, m): the ones it
+    had to deal with, which differ between controllers that take different ways."""
+    xy = ep.poses[:, :2]
+    discs = 0
+    for ux, uy, ur in scn.unknown:
+        gap = np.hypot(xy[:, 0] - ux, xy[:, 1] - uy) - ur - RADIUS
+        discs += bool(gap.size and gap.min() < within_m)
+    movers = 0
+    for m, mover in enumerate(scn.movers):
+        track = ep.mover_tracks[:, m, :]
+        gap = np.hypot(xy[:, 0] - track[:, 0], xy[:, 1] - track[:, 1]) - mover.radius - RADIUS
+        movers += bool(gap.size and gap.min() < within_m)
+    return discs, movers
+
+
 def random_study(maps_per_size: int, *, sizes: tuple[int, ...] = (20, 50), seed: int = 1,
                  progress: Callable[[str], None] | None = None) -> list[TrialRow]:
     """The fusion planner against improved and classic DWA on ``maps_per_size`` random maps
@@ -349,9 +373,10 @@ def random_study(maps_per_size: int, *, sizes: tuple[int, ...] = (20, 50), seed:
                 DwaController(scn.grid, scn.goal, config=DwaConfig(mode="classic")))
             for name, ctl in zip(RANDOM_CONTROLLERS, ctls, strict=True):
                 ep = run_episode(scn, ctl, radius=RADIUS, max_time_s=6.0 * size)
+                discs, movers = obstacles_met(scn, ep)
                 rows.append(TrialRow(size, trial, name, scn.grid.obstacle_rate, ep.reached,
                                      ep.collisions, ep.length_m, ep.time_s, ep.contacts,
-                                     ep.contact_speeds))
+                                     ep.contact_speeds, discs, movers))
             if progress is not None:
                 progress(f"{size} x {size} map {trial + 1}/{maps_per_size} "
                          f"({time.perf_counter() - t0:.1f} s)")

@@ -30,6 +30,7 @@ from sim.paper.experiments import (
     RANDOM_CONTROLLERS,
     Layout,
     layouts,
+    obstacles_met,
     paper_scenario,
     planned_path,
     random_study,
@@ -106,6 +107,19 @@ def test_the_world_counts_each_contact_once_and_says_what_it_was_with() -> None:
     assert not ep.reached
     assert ep.length_m == 0.0
     assert ep.mover_tracks.shape == (len(ep.poses), 1, 2)
+
+
+def test_obstacles_met_counts_what_came_within_a_metre_of_the_footprint() -> None:
+    grid = paper_map_a().with_cells(np.zeros((10, 10), np.uint8))
+    # parked at (5, 5), radius 0.3: a disc 0.9 m beyond the footprint is met, one 1.5 m
+    # beyond is not; the walker passes through the AGV, the far one keeps 3.2 m off
+    discs = np.array([[6.6, 5.0, 0.4], [5.0, 7.2, 0.4]])
+    near = Mover((2.0, 5.0), (8.0, 5.0), speed=1.0, radius=0.3)
+    far = Mover((2.0, 8.8), (8.0, 8.8), speed=1.0, radius=0.3)
+    scn = Scenario(grid, (5.0, 5.0, 0.0), (9.0, 9.0, None), unknown=discs, movers=(near, far))
+    ep = run_episode(scn, _Parked(), radius=0.3, max_time_s=5.0)
+    assert obstacles_met(scn, ep) == (1, 1)
+    assert obstacles_met(scn, ep, within_m=2.0) == (2, 1)
 
 
 def test_the_reconstruction_has_the_papers_size_and_path_lengths() -> None:
