@@ -79,12 +79,16 @@ from planner.escapes import ESCAPE_WHAT, PAST_PEOPLE_TURN_RAD, PAST_PEOPLE_WHAT,
 from planner.fusion_kernel import (
     agile_speed,
     clearance_at,
+    crossing_speed,
+    curve_point,
+    curve_speed,
     first_blocking,
     nearest_gap,
     nearest_hidden,
-    path_speed,
+    nearest_on_curve,
     polyline_distance,
     segment_clear,
+    speed_profile,
     suffix_lengths,
     threatened,
     yielding_stand_speed,
@@ -119,6 +123,18 @@ _RESTAMPS = 3
 _NO_ROWS = np.zeros((0, 5))
 _NO_ROWS.setflags(write=False)
 _NO_OBSTACLES = Obstacles.none()
+_NO_AGILITY = np.zeros(0)
+_NO_AGILITY.setflags(write=False)
+# give way to a mover unless through this long (s) before it comes
+_CROSSING_SPARE_S = 1.0
+# and stand this far (m) short of its way
+_CROSSING_SHORT_M = 0.25
+# the smoothed path is sampled this often (m)
+_CURVE_STEP_M = 0.1
+# a corner's arc is tried this many times, each time with 3/4 of the tangent length before
+_FILLET_TRIES = 6
+# a sensed obstacle this close (m) to a stamped one is the one the path was planned round
+_PLANNED_ROUND_M = 0.3
 
 
 
@@ -187,6 +203,12 @@ class FusionPlanner(Watchdog, Escapes):
                         d.max_yaw_rate)
         self._path = np.zeros((0, 2))
         self._suffix = np.zeros(0)
+        # the smoothed path: samples (K, 2) m, the path node each leads to, the length
+        # along it to each (m) and the top speed there (m/s)
+        self._curve = np.zeros((0, 2))
+        self._curve_node = np.zeros(0, dtype=np.int64)
+        self._curve_along = np.zeros(0)
+        self._curve_speed = np.zeros(0)
         self._index = 0
         self._mode: Mode = "tracking"
         self._replans = -1
@@ -286,9 +308,19 @@ class FusionPlanner(Watchdog, Escapes):
             return self._brake(here, vel, "failed", self._failed_reason, events)
 
         tx, ty = float(path[self._index, 0]), float(path[self._index, 1])
+        # the DWA's heading term aims at the path node, at its reach, against the next
+        # node; or at a point ahead on the smoothed path, against the curve beyond it
+        carrot, profile, on_curve = self._carrot(x, y, v)
+        reach = cfg.goal_tolerance_m if final else cfg.node_reach_m
+        nxt = None if final else (float(path[self._index + 1, 0]),
+                                  float(path[self._index + 1, 1]))
+        if carrot is not None:
+            (tx, ty), nxt = carrot
+            reach = cfg.node_reach_m if nxt is not None else cfg.goal_tolerance_m
         escape = self._escape_point(x, y, rows, t)
         if escape is not None:
             tx, ty = escape
+            reach, nxt = 0.0, None
         target = (tx, ty)
         dwa = cfg.dwa
         if v < dwa.min_speed:
@@ -296,7 +328,10 @@ class FusionPlanner(Watchdog, Escapes):
             # no reverse speeds; come to rest first
             return self._brake(here, vel, "tracking", "stopping the back-off before driving",
                                events)
-        cap = self._people_cap(x, y, th, obs, rows, self._speed_cap(here, remaining))
+        cap = self._people_cap(x, y, th, obs, rows,
+                               self._speed_cap(here, target, profile, remaining))
+        if len(rows) and on_curve >= 0:
+            cap = self._crossing_cap(on_curve, x, y, v, obs, rows, cap)
         if final and d_goal <= cfg.approach_radius_m and self._clear_around(x, y, rows):
             return self._approach(here, vel, cap, remaining, events)
         bearing = wrap_angle(math.atan2(ty - y, tx - x) - th)
@@ -315,15 +350,9 @@ class FusionPlanner(Watchdog, Escapes):
             # has now, may go the long way round; a circle turns on the spot, the short way
             return self._turn_towards(here, vel, bearing, remaining, events,
                                       towards=None if escape is None else ESCAPE_WHAT)
-        # a rollout that comes this close to the current target has done its job: its
-        # heading there is scored against the next target (not so far out that it cuts
-        # the corner the target stands at)
-        if escape is not None:
-            reach, nxt = 0.0, None
-        else:
-            reach = cfg.goal_tolerance_m if final else cfg.node_reach_m
-            nxt = None if final else (float(path[self._index + 1, 0]),
-                                      float(path[self._index + 1, 1]))
+        # a rollout that comes within ``reach`` of the target has done its job: its heading
+        # there is scored against the next target (not so far out that it cuts the corner
+        # the target stands at)
         res = dwa_step(self._local, here, vel, target, obs, config=dwa, target_reach=reach,
                        next_target=nxt, speed_cap=cap, with_candidates=cfg.with_candidates,
                        workspace=self._dwa_ws)
@@ -434,11 +463,12 @@ class FusionPlanner(Watchdog, Escapes):
             path = self._path_from(grid, cells, here, events)
             blocker = -1 if len(rows) == 0 or attempt == _RESTAMPS else first_blocking(
                 xy[0], xy[1], path, 1, rows, cfg.static_speed_mps, math.inf,
-                cfg.dwa.robot_radius)
+                cfg.dwa.robot_radius, self._memory.discs, _PLANNED_ROUND_M)
             if blocker < 0:
                 break
         self._path = path
         self._suffix = suffix_lengths(path)
+        self._smooth(path)
         self._index = 1
         self._replans += 1
         first = self._replans == 0
@@ -574,9 +604,12 @@ class FusionPlanner(Watchdog, Escapes):
                                          len(self._path) - 1) > cfg.off_path_m:
             self._replan((x, y), rows, t, events, "left the path")
             return
+        # an obstacle the path was planned round already (stamped) is the DWA's to pass:
+        # planning again round it would find the same way
         blocked = -1 if len(rows) == 0 else first_blocking(
             x, y, self._path, self._index, rows, cfg.static_speed_mps,
-            cfg.blocked_lookahead_m, cfg.dwa.robot_radius)
+            cfg.blocked_lookahead_m, cfg.dwa.robot_radius, self._memory.discs,
+            _PLANNED_ROUND_M)
         if blocked < 0:
             self._blocked_since = None
             return
@@ -588,15 +621,145 @@ class FusionPlanner(Watchdog, Escapes):
                          f"path blocked by an obstacle at ({ox:.1f}, {oy:.1f}) for "
                          f"{t - self._blocked_since:.1f} s", blocker=blocked)
 
-    # ------------------------------------------------------------ speed caps
-    def _speed_cap(self, pose: tuple[float, float, float], remaining: float) -> float:
-        """The speed caps the paper does not have (see the module docstring, step 2):
-        braking to the goal, turning onto the target, rounding the corner at it."""
+    # ------------------------------------------------------------ smoothed path
+    def _carrot(self, x: float, y: float, v: float) -> tuple[
+            tuple[tuple[float, float], tuple[float, float] | None] | None, float, int]:
+        """The point ahead on the smoothed path for the DWA's heading term, with the point
+        1 m beyond it (None if it is the goal), or None where the straight way there does
+        not leave the guarded footprint room; the path's top speed where the AGV is
+        (m/s, :func:`~planner.fusion_kernel.speed_profile`); and the sample of the smoothed
+        path nearest to the AGV (-1 without one).
+
+        The point is ``carrot_min_m`` ahead, or as far as the AGV drives in
+        ``carrot_time_s`` at its present speed if that is farther (at most
+        ``carrot_max_m``): near it while slow, so that it does not cut a corner, far
+        while fast, so that the DWA turns in time for the curve."""
+        curve = self._curve
+        if len(curve) == 0:
+            return None, self._top_speed, -1
+        cfg = self.config
+        here = nearest_on_curve(curve, self._curve_node, self._index, self._index + 1, x, y)
+        if here < 0:
+            return None, self._top_speed, -1
+        ahead = min(max(cfg.carrot_min_m, cfg.carrot_time_s * max(v, 0.0)), cfg.carrot_max_m)
+        along = self._curve_along
+        i = curve_point(along, here, ahead)
+        profile = float(self._curve_speed[here])
+        point = (float(curve[i, 0]), float(curve[i, 1]))
+        if not self._segment_clear(np.array((x, y)), curve[i], cfg.dwa.guard_radius):
+            return None, profile, here
+        if i == len(curve) - 1:
+            return (point, None), profile, here
+        j = curve_point(along, i, 1.0)
+        return (point, (float(curve[j, 0]), float(curve[j, 1]))), profile, here
+
+    def _crossing_cap(self, here: int, x: float, y: float, v: float, obs: Obstacles,
+                      rows: npt.NDArray[np.float64], cap: float) -> float:
+        """The speed that gives way to the movers crossing the smoothed path ahead, from
+        its sample ``here`` (:func:`~planner.fusion_kernel.crossing_speed`): within the
+        distance the AGV needs to stand from its top speed, plus a metre."""
         cfg = self.config
         dwa = cfg.dwa
-        return float(path_speed(self._path, self._index, pose[0], pose[1], pose[2], remaining,
-                                cfg.goal_tolerance_m, cfg.creep_speed_mps, dwa.max_accel,
-                                dwa.max_yaw_rate, cfg.corner_error_m, self._top_speed))
+        top = self._top_speed
+        ahead = top * dwa.control_period + top * top / (2.0 * max(dwa.max_accel, 1e-6)) + 1.0
+        agility = obs.agility if obs.agility is not None else _NO_AGILITY
+        return float(crossing_speed(self._curve, self._curve_along, here, x, y, v, rows,
+                                    agility,
+                                    cfg.static_speed_mps, dwa.guard_radius, ahead,
+                                    _CROSSING_SPARE_S, _CROSSING_SHORT_M,
+                                    dwa.max_accel,
+                                    dwa.control_period, cap))
+
+    def _smooth(self, path: npt.NDArray[np.float64]) -> None:
+        """Round each inner node of ``path`` with the widest circular arc that keeps the
+        path's clearance (the footprint radius plus ``footprint_margin_m``, from the walls
+        and the stamped obstacles) and takes at most half of each segment it joins (all of
+        the first and of the last), and sample the result every 0.1 m with the top speed
+        the AGV can drive there: ``yaw_rate * radius`` on an arc, braking in time for the
+        next one (:func:`~planner.fusion_kernel.speed_profile`). A corner with no room for
+        an arc keeps its point, driven at the creep speed."""
+        cfg = self.config
+        dwa = cfg.dwa
+        need = dwa.guard_radius + cfg.footprint_margin_m
+        m = len(path)
+        pts: list[npt.NDArray[np.float64]] = [path[0]]
+        node: list[int] = [1]
+        radius: list[float] = [math.inf]
+
+        def straight(a: npt.NDArray[np.float64], b: npt.NDArray[np.float64], k: int) -> None:
+            n = math.ceil(math.hypot(*(b - a)) / _CURVE_STEP_M)
+            for u in range(1, n + 1):
+                pts.append(a + (b - a) * (u / n))
+                node.append(k)
+                radius.append(math.inf)
+
+        for k in range(1, m - 1):
+            arc = self._fillet(path, k, need)
+            if arc is None:
+                straight(pts[-1], path[k], k)
+                radius[-1] = 0.0
+                continue
+            samples, r = arc
+            straight(pts[-1], samples[0], k)
+            radius[-1] = r
+            half = len(samples) // 2
+            for u in range(1, len(samples)):
+                pts.append(samples[u])
+                node.append(k if u <= half else k + 1)
+                radius.append(r)
+        straight(pts[-1], path[m - 1], m - 1)
+        curve = np.ascontiguousarray(np.array(pts, dtype=np.float64).reshape(-1, 2))
+        step = np.hypot(*np.diff(curve, axis=0).T) if len(curve) > 1 else np.zeros(0)
+        self._curve = curve
+        self._curve_node = np.array(node, dtype=np.int64)
+        self._curve_along = np.concatenate([[0.0], np.cumsum(step)])
+        self._curve_speed = speed_profile(np.ascontiguousarray(step), np.array(radius),
+                                          self._top_speed, dwa.max_yaw_rate, dwa.max_accel,
+                                          cfg.creep_speed_mps)
+
+    def _fillet(self, path: npt.NDArray[np.float64], k: int, need: float
+                ) -> tuple[npt.NDArray[np.float64], float] | None:
+        """The arc rounding node k of ``path``: its samples (from where it leaves the
+        incoming segment to where it joins the outgoing one) and radius (m), or None if
+        no arc keeps ``need`` metres of clearance (or the node is no corner)."""
+        a, p, b = path[k - 1], path[k], path[k + 1]
+        d_in, d_out = p - a, b - p
+        l_in, l_out = math.hypot(*d_in), math.hypot(*d_out)
+        if l_in < 1e-9 or l_out < 1e-9:
+            return None
+        u1, u2 = d_in / l_in, d_out / l_out
+        cross = float(u1[0] * u2[1] - u1[1] * u2[0])
+        turn = math.atan2(abs(cross), float(u1 @ u2))
+        if turn < 1e-3 or turn > math.pi - 1e-3:
+            return None
+        room = min(l_in if k == 1 else 0.5 * l_in, l_out if k == len(path) - 2 else 0.5 * l_out)
+        side = 1.0 if cross > 0 else -1.0
+        normal = side * np.array((-u1[1], u1[0]))
+        for attempt in range(_FILLET_TRIES):
+            tangent = room * 0.75 ** attempt
+            r = tangent / math.tan(0.5 * turn)
+            start = p - tangent * u1
+            centre = start + r * normal
+            n = max(2, math.ceil(r * turn / _CURVE_STEP_M) + 1)
+            phi0 = math.atan2(start[1] - centre[1], start[0] - centre[0])
+            phis = phi0 + side * turn * np.linspace(0.0, 1.0, n)
+            samples = centre + r * np.column_stack([np.cos(phis), np.sin(phis)])
+            if all(self._segment_clear(samples[i], samples[i + 1], need)
+                   for i in range(n - 1)):
+                return samples, r
+        return None
+
+    # ------------------------------------------------------------ speed caps
+    def _speed_cap(self, pose: tuple[float, float, float], target: tuple[float, float],
+                   profile: float, remaining: float) -> float:
+        """The speed caps the paper does not have (see the module docstring, step 2):
+        the smoothed path's speed profile, braking to the goal, turning onto the
+        target."""
+        cfg = self.config
+        dwa = cfg.dwa
+        return float(curve_speed(profile, target[0], target[1], pose[0], pose[1], pose[2],
+                                 remaining, cfg.goal_tolerance_m, cfg.creep_speed_mps,
+                                 dwa.max_accel, dwa.max_yaw_rate, self._top_speed))
 
     # ------------------------------------------------------------ goal
     def _clear_around(self, x: float, y: float, rows: npt.NDArray[np.float64]) -> bool:

@@ -24,13 +24,17 @@ from planner.kinematics import wrap_angle_jit
 __all__ = [
     "agile_speed",
     "clearance_at",
+    "crossing_speed",
+    "curve_point",
+    "curve_speed",
     "first_blocking",
     "gap_when_standing",
     "nearest_gap",
     "nearest_hidden",
-    "path_speed",
+    "nearest_on_curve",
     "polyline_distance",
     "segment_clear",
+    "speed_profile",
     "stamp_discs",
     "stand_speed",
     "suffix_lengths",
@@ -112,16 +116,27 @@ def polyline_distance(px: float, py: float, path: FloatArray, first: int, last: 
 
 @numba.njit(cache=True, error_model="numpy")
 def first_blocking(x: float, y: float, path: FloatArray, index: int, obstacles: FloatArray,
-                   slow_mps: float, lookahead_m: float, own_radius: float) -> int:
+                   slow_mps: float, lookahead_m: float, own_radius: float,
+                   known: FloatArray, known_m: float) -> int:
     """The first obstacle (row index) no faster than ``slow_mps`` whose disc plus
     ``own_radius`` overlaps the way ahead, or -1.
 
     The way ahead runs from (x, y) through path[index], path[index + 1], ...: every
     segment that starts within ``lookahead_m`` of (x, y) along it (at least one).
+    An obstacle within ``known_m`` of one of the ``known`` discs (x, y, radius rows:
+    what the path was planned round already) does not count.
     """
     m = path.shape[0]
     for o in range(obstacles.shape[0]):
         if math.hypot(obstacles[o, 2], obstacles[o, 3]) > slow_mps:
+            continue
+        planned_round = False
+        for k in range(known.shape[0]):
+            if math.hypot(obstacles[o, 0] - known[k, 0], obstacles[o, 1] - known[k, 1]) \
+                    <= known_m:
+                planned_round = True
+                break
+        if planned_round:
             continue
         ox = obstacles[o, 0]
         oy = obstacles[o, 1]
@@ -332,30 +347,154 @@ def nearest_hidden(x: float, y: float, points: FloatArray, blocked: npt.NDArray[
 
 
 @numba.njit(cache=True, error_model="numpy")
-def path_speed(path: FloatArray, index: int, x: float, y: float, th: float, remaining: float,
-               goal_tolerance: float, creep: float, accel: float, yaw_rate: float,
-               corner_error: float, top: float) -> float:
-    """The fusion planner's speed cap (m/s, at most ``top``) on its path: braking to stop
-    within half the goal tolerance, slow enough to turn onto the target at path[index]
-    (the arc through it tangent to the heading), and to round the corner at it within
-    ``corner_error`` (m); never below ``creep``."""
-    # braking to the goal
+def speed_profile(step: FloatArray, radius: FloatArray, top: float, yaw_rate: float,
+                  accel: float, creep: float) -> FloatArray:
+    """The top speed (m/s) at each sample of a curve: ``v(s) = min(top, yaw_rate r(s))``
+    (``r`` the radius of curvature, m; inf on a straight), then lowered by a backward
+    pass so that the vehicle can brake at ``accel`` from each sample to the next:
+    ``v(s) <= sqrt(v(s + ds)^2 + 2 accel ds)``. ``step[i]`` is the distance (m) from
+    sample i to sample i + 1. Never below ``creep``. (The forward pass, accelerating
+    from the present speed, is the DWA's dynamic window, every control period.)"""
+    n = radius.shape[0]
+    out = np.empty(n)
+    for i in range(n):
+        out[i] = min(top, max(yaw_rate * radius[i], creep))
+    for i in range(n - 2, -1, -1):
+        out[i] = min(out[i], math.sqrt(out[i + 1] * out[i + 1] + 2.0 * accel * step[i]))
+    return out
+
+
+@numba.njit(cache=True, error_model="numpy")
+def nearest_on_curve(curve: FloatArray, segment: npt.NDArray[np.int64], lo: int, hi: int,
+                     x: float, y: float) -> int:
+    """The sample of ``curve`` (K, 2) nearest to (x, y) among those whose ``segment``
+    (the path node the sample leads to) is in [lo, hi]; the first such sample if none is
+    nearer; -1 if there is none."""
+    best = -1
+    best_d = np.inf
+    for i in range(curve.shape[0]):
+        if segment[i] < lo or segment[i] > hi:
+            continue
+        d = (curve[i, 0] - x) ** 2 + (curve[i, 1] - y) ** 2
+        if d < best_d:
+            best_d = d
+            best = i
+    return best
+
+
+@numba.njit(cache=True, error_model="numpy")
+def curve_point(along: FloatArray, start: int, ahead_m: float) -> int:
+    """The first sample at least ``ahead_m`` (m) along the curve past sample ``start``
+    (``along`` the cumulative length of each sample), or the last."""
+    goal = along[start] + ahead_m
+    last: int = along.shape[0] - 1
+    for i in range(start, last):
+        if along[i] >= goal:
+            return i
+    return last
+
+
+@numba.njit(cache=True, error_model="numpy")
+def curve_speed(profile_mps: float, tx: float, ty: float, x: float, y: float, th: float,
+                remaining: float, goal_tolerance: float, creep: float, accel: float,
+                yaw_rate: float, top: float) -> float:
+    """The fusion planner's speed cap (m/s, at most ``top``) on its smoothed path: the
+    path's speed profile where the AGV is (``profile_mps``, see :func:`speed_profile`),
+    braking to stop within half the goal tolerance, and slow enough to turn onto the
+    target (tx, ty) (the arc through it tangent to the heading; a target behind gets the
+    creep speed); never below ``creep``."""
     cap = max(math.sqrt(2.0 * accel * max(remaining - 0.5 * goal_tolerance, 0.0)), creep)
-    # turning onto the target: the arc through it tangent to the heading has radius
-    # d / (2 sin |bearing|); a target behind gets the creep speed
-    tx = path[index, 0]
-    ty = path[index, 1]
+    cap = min(cap, max(profile_mps, creep))
     d = math.hypot(tx - x, ty - y)
     bearing = abs(wrap_angle_jit(math.atan2(ty - y, tx - x) - th))
     if bearing > 1e-3:
         arc = yaw_rate * d / (2.0 * math.sin(bearing)) if bearing < math.pi / 2 else 0.0
         cap = min(cap, max(0.8 * arc, creep))
-    # the corner at the target: the fastest arc that rounds it within corner_error
-    if index < path.shape[0] - 1:
-        turn = abs(wrap_angle_jit(math.atan2(path[index + 1, 1] - ty, path[index + 1, 0] - tx)
-                         - math.atan2(ty - path[index - 1, 1], tx - path[index - 1, 0])))
-        if turn > 1e-3:
-            excess = 1.0 / math.cos(min(turn, 3.0) / 2.0) - 1.0
-            v_corner = max(yaw_rate * corner_error / excess, creep)
-            cap = min(cap, math.sqrt(v_corner * v_corner + 2.0 * accel * d))
     return min(cap, top)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _track_within(rx: float, ry: float, ux: float, uy: float, speed2: float,
+                  reach: float) -> bool:
+    """Whether an obstacle at -(rx, ry) from a point, moving at (ux, uy), is within
+    ``reach`` of it now or comes within it (m, m/s; ``speed2`` = ux^2 + uy^2 > 0)."""
+    tc = max((rx * ux + ry * uy) / speed2, 0.0)
+    return (rx - ux * tc) ** 2 + (ry - uy * tc) ** 2 < reach * reach
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _travel_time(distance: float, v: float, top: float, accel: float) -> float:
+    """The time (s) to drive ``distance`` (m) from ``v`` (m/s), accelerating at ``accel``
+    up to ``top`` (no faster than ``v`` if that is above ``top``)."""
+    top = max(top, v)
+    if top <= 0.0:
+        return np.inf
+    if accel <= 0.0:
+        return distance / v if v > 0.0 else np.inf
+    ramp = (top * top - v * v) / (2.0 * accel)
+    if distance <= ramp:
+        return (math.sqrt(v * v + 2.0 * accel * distance) - v) / accel
+    return (top - v) / accel + (distance - ramp) / top
+
+
+@numba.njit(cache=True, error_model="numpy")
+def crossing_speed(curve: FloatArray, along: FloatArray, here: int, x: float, y: float,
+                   v: float,
+                   obstacles: FloatArray, agility: FloatArray, slow_mps: float,
+                   own_reach: float, lookahead_m: float, spare_s: float, short_m: float,
+                   accel: float,
+                   reaction_s: float, top: float) -> float:
+    """The top speed (m/s, at most ``top``) that gives way to the moving obstacles that
+    cross the smoothed path ahead: the speed from which the AGV stands before the stretch
+    of the path that an obstacle, on its present velocity, comes within its radius plus
+    ``own_reach`` of, unless the AGV (at ``v`` now, accelerating at ``accel``) leaves that
+    stretch ``spare_s`` before the obstacle gets to it.
+
+    The path is the samples ``curve`` (K, 2) from sample ``here``, ``along`` their
+    lengths along it, as far as ``lookahead_m``. Obstacles no faster than ``slow_mps``
+    stand (the DWA and the replanning go round them), and an agile one (``agility`` > 0,
+    a person) has its own cap (:func:`agile_speed`); ``agility`` may be empty."""
+    cap = top
+    n = curve.shape[0]
+    s0 = along[here]
+    for o in range(obstacles.shape[0]):
+        ux = obstacles[o, 2]
+        uy = obstacles[o, 3]
+        speed2 = ux * ux + uy * uy
+        if speed2 <= slow_mps * slow_mps:
+            continue
+        if o < agility.shape[0] and agility[o] > 0.0:
+            continue
+        reach = obstacles[o, 4] + own_reach
+        if _track_within(x - obstacles[o, 0], y - obstacles[o, 1], ux, uy, speed2, reach):
+            continue  # the AGV is in its way already: out of it, not stood in it
+        entry = -1
+        leave = -1
+        arrive = np.inf
+        for i in range(here, n):
+            if along[i] - s0 > lookahead_m:
+                break
+            rx = curve[i, 0] - obstacles[o, 0]
+            ry = curve[i, 1] - obstacles[o, 1]
+            tc = (rx * ux + ry * uy) / speed2
+            d2 = (rx - ux * tc) ** 2 + (ry - uy * tc) ** 2
+            if d2 >= reach * reach:
+                if entry >= 0:
+                    break
+                continue
+            half = math.sqrt(reach * reach - d2) / math.sqrt(speed2)
+            if tc + half < 0.0:  # it has passed this point already
+                if entry >= 0:
+                    break
+                continue
+            if entry < 0:
+                entry = i
+            leave = i
+            arrive = min(arrive, tc - half)
+        if entry < 0:
+            continue
+        clear = _travel_time(along[leave] - s0, v, top, accel)
+        if clear + spare_s < max(arrive, 0.0):
+            continue  # through before it comes
+        cap = min(cap, stand_speed(along[entry] - s0 - short_m, 0.0, accel, reaction_s))
+    return cap

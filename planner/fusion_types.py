@@ -71,7 +71,9 @@ class FusionConfig:
     heading_tolerance_rad: float = 0.15
     arrive_speed_mps: float = 0.05
     creep_speed_mps: float = 0.1
-    corner_error_m: float = 0.15
+    carrot_min_m: float = 1.0
+    carrot_time_s: float = 1.5
+    carrot_max_m: float = 3.0
     approach_radius_m: float = 1.0
     turn_in_place_rad: float = 1.2
     tight_turn_rad: float = 0.3

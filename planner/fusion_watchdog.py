@@ -27,6 +27,10 @@ if TYPE_CHECKING:
 
 __all__ = ["Watchdog"]
 
+# the watchdog's replan stamps whatever blocks the way, planned round before or not
+_NO_DISCS = np.zeros((0, 3))
+_NO_DISCS.setflags(write=False)
+
 
 class Watchdog:
     """The watchdog part of :class:`~planner.fusion.FusionPlanner` (a mixin: the planner's
@@ -137,7 +141,7 @@ class Watchdog:
         self._mode = "tracking"
         blocker = -1 if len(rows) == 0 or len(self._path) == 0 else first_blocking(
             x, y, self._path, self._index, rows, cfg.static_speed_mps,
-            cfg.blocked_lookahead_m, cfg.dwa.robot_radius)
+            cfg.blocked_lookahead_m, cfg.dwa.robot_radius, _NO_DISCS, 0.0)
         found = self._replan((x, y), rows, t, events, "after recovery", blocker=blocker)
         # a new window after a recovery: it moved the AGV, and the plan is new
         self._best_remaining, self._best_time = self._remaining(x, y), t
