@@ -81,6 +81,7 @@ from planner.fusion_kernel import (
     clearance_at,
     crossing_speed,
     curve_point,
+    curve_point_from,
     curve_speed,
     first_blocking,
     nearest_gap,
@@ -89,6 +90,7 @@ from planner.fusion_kernel import (
     polyline_distance,
     segment_clear,
     speed_profile,
+    stand_speed,
     suffix_lengths,
     threatened,
     yielding_stand_speed,
@@ -129,6 +131,8 @@ _NO_AGILITY.setflags(write=False)
 _CROSSING_SPARE_S = 1.0
 # and stand this far (m) short of its way
 _CROSSING_SHORT_M = 0.25
+# an AGV whose path is blocked keeps a speed it stands from this far (m) short of the blocker
+_BLOCKED_SHORT_M = 0.5
 # the smoothed path is sampled this often (m)
 _CURVE_STEP_M = 0.1
 # a corner's arc is tried this many times, each time with 3/4 of the tangent length before
@@ -215,6 +219,9 @@ class FusionPlanner(Watchdog, Escapes):
         self._recoveries = 0
         self._streak = 0
         self._blocked_since: float | None = None
+        # the gap (m) between the guarded footprint and the obstacle blocking the path
+        # ahead, while one does (inf: none)
+        self._blocked_gap = math.inf
         self._best_remaining = math.inf
         self._best_time = 0.0
         self._progress_time = 0.0
@@ -329,9 +336,17 @@ class FusionPlanner(Watchdog, Escapes):
             return self._brake(here, vel, "tracking", "stopping the back-off before driving",
                                events)
         cap = self._people_cap(x, y, th, obs, rows,
-                               self._speed_cap(here, target, profile, remaining))
+                               self._speed_cap(here, target, profile, remaining,
+                                               turn=True))
         if len(rows) and on_curve >= 0:
             cap = self._crossing_cap(on_curve, x, y, v, obs, rows, cap)
+        if self._blocked_gap < math.inf:
+            # the way is blocked and a new one will be planned: slow enough to take it
+            # (a way round that sets off aside), standing short of the obstacle if it comes
+            # to that
+            cap = min(cap, max(float(stand_speed(self._blocked_gap - _BLOCKED_SHORT_M, 0.0,
+                                                 dwa.max_accel, dwa.control_period)),
+                               cfg.creep_speed_mps))
         if final and d_goal <= cfg.approach_radius_m and self._clear_around(x, y, rows):
             return self._approach(here, vel, cap, remaining, events)
         bearing = wrap_angle(math.atan2(ty - y, tx - x) - th)
@@ -612,7 +627,10 @@ class FusionPlanner(Watchdog, Escapes):
             _PLANNED_ROUND_M)
         if blocked < 0:
             self._blocked_since = None
+            self._blocked_gap = math.inf
             return
+        self._blocked_gap = math.hypot(rows[blocked, 0] - x, rows[blocked, 1] - y) \
+            - rows[blocked, 4] - cfg.dwa.guard_radius
         if self._blocked_since is None:
             self._blocked_since = t
         elif t - self._blocked_since >= cfg.blocked_after_s and settled:
@@ -641,9 +659,11 @@ class FusionPlanner(Watchdog, Escapes):
         here = nearest_on_curve(curve, self._curve_node, self._index, self._index + 1, x, y)
         if here < 0:
             return None, self._top_speed, -1
-        ahead = min(max(cfg.carrot_min_m, cfg.carrot_time_s * max(v, 0.0)), cfg.carrot_max_m)
+        off = math.hypot(curve[here, 0] - x, curve[here, 1] - y)
+        ahead = min(max(cfg.carrot_min_m, cfg.carrot_time_s * max(v, 0.0), 2.0 * off),
+                    cfg.carrot_max_m)
         along = self._curve_along
-        i = curve_point(along, here, ahead)
+        i = curve_point_from(curve, here, x, y, ahead)
         profile = float(self._curve_speed[here])
         point = (float(curve[i, 0]), float(curve[i, 1]))
         if not self._segment_clear(np.array((x, y)), curve[i], cfg.dwa.guard_radius):
@@ -751,13 +771,15 @@ class FusionPlanner(Watchdog, Escapes):
 
     # ------------------------------------------------------------ speed caps
     def _speed_cap(self, pose: tuple[float, float, float], target: tuple[float, float],
-                   profile: float, remaining: float) -> float:
+                   profile: float, remaining: float, *, turn: bool) -> float:
         """The speed caps the paper does not have (see the module docstring, step 2):
-        the smoothed path's speed profile, braking to the goal, turning onto the
-        target."""
+        the smoothed path's speed profile, braking to the goal and, if ``turn``, turning
+        onto the target (a point ahead on the smoothed path needs no such cap: it lies
+        ahead in proportion to the speed)."""
         cfg = self.config
         dwa = cfg.dwa
-        return float(curve_speed(profile, target[0], target[1], pose[0], pose[1], pose[2],
+        return float(curve_speed(profile, turn, target[0], target[1], pose[0], pose[1],
+                                 pose[2],
                                  remaining, cfg.goal_tolerance_m, cfg.creep_speed_mps,
                                  dwa.max_accel, dwa.max_yaw_rate, self._top_speed))
 
