@@ -656,7 +656,8 @@ class FusionPlanner(Watchdog, Escapes):
         if len(curve) == 0:
             return None, self._top_speed, -1
         cfg = self.config
-        here = nearest_on_curve(curve, self._curve_node, self._index, self._index + 1, x, y)
+        here = nearest_on_curve(curve, self._curve_node, self._index - 1, self._index + 1,
+                                x, y)
         if here < 0:
             return None, self._top_speed, -1
         off = math.hypot(curve[here, 0] - x, curve[here, 1] - y)
