@@ -15,14 +15,23 @@ What it does, in order:
    passes a corner closer than the footprint radius plus ``footprint_margin_m``
    (on a 1 m grid inflation by 0.3 m blocks nothing), the key points are pulled
    again over the searched cells with that clearance as the test.
-2. Drives each period with the improved DWA towards the current target; a
-   rollout that comes within ``node_reach_m`` of it is scored by its heading
-   there against the next target (the paper's DWA scores the heading at the end
-   of a 3 s rollout, which overshoots a near target and makes the AGV crawl).
-   Speed caps that the paper does not have keep its 2 m/s dynamics on a 1 m
-   grid: the braking distance to the final goal, a corner speed (the fastest
-   arc that rounds the next inflection point within ``corner_error_m``), and a
-   turn-onto-target speed (the arc through the target tangent to the heading).
+2. Rounds each key point with the widest circular arc that keeps the path's
+   clearance, samples the result every 0.1 m and gives it a speed profile:
+   ``v(s) = min(v_max, w_max r(s))`` (``r`` the arc's radius), lowered by a backward
+   pass so that the AGV brakes in time for the next arc (the forward pass is the
+   DWA's window). Drives each period with the improved DWA: its heading term aims at
+   a point ahead on the smoothed path (``carrot_min_m``, or ``carrot_time_s`` at the
+   present speed, at most ``carrot_max_m``, and at least twice the AGV's distance
+   from the path), scored where a rollout reaches it against the curve 1 m beyond;
+   where the straight way there leaves the guarded footprint no room, it aims at the
+   key point instead, scored against the next key point (the paper's DWA scores the
+   heading at the end of a 3 s rollout, which overshoots a near target and makes the
+   AGV crawl). Speed caps that the paper does not have keep its 2 m/s dynamics on a
+   1 m grid: the profile, the braking distance to the final goal, a turn-onto-target
+   speed (the arc through the target tangent to the heading), a speed to stand
+   before the sweep of a mover crossing the path ahead unless the AGV is through
+   1 s before it comes, and, while a slow obstacle blocks the way ahead, a speed to
+   stand short of it (the replan's way round may set off aside).
 3. Stops at the final goal within ``goal_tolerance_m``, then turns in place to
    the goal heading (if one is given) within ``heading_tolerance_rad``. The last
    ``approach_radius_m`` are driven by a plain turn-and-roll controller when no
@@ -42,7 +51,9 @@ What it does, in order:
    forgets a stamp once the obstacle has gone), or when the AGV is more than
    ``off_path_m`` from the path. Replans are at least ``replan_retry_s`` apart.
    A blocked way with no way round is kept: the DWA stops short of the obstacle
-   and the watchdog takes over.
+   and the watchdog takes over. An obstacle within 0.3 m of one stamped already
+   does not count as blocking: the path in force was planned round it, and planning
+   again would find the same way (the DWA passes it).
 5. Watches progress and recovers when stuck (:mod:`planner.fusion_watchdog`):
    a blocked AGV waits and replans, it does not give up on a way that may
    clear. A replan that finds no way at all stops the AGV (``no-path``) and is

@@ -57,7 +57,9 @@ class FusionConfig:
     person at rest whom its way passes abeam first turns on the spot, the least it can,
     to put them behind (:meth:`planner.escapes.Escapes._heading_past_people`).
     ``walker_radius_m``: the size (m, margin included) of a person who may step out from
-    a walkway a wall hides (see the planner's ``walkways``).
+    a walkway a wall hides (see the planner's ``walkways``). ``carrot_min_m``,
+    ``carrot_time_s``, ``carrot_max_m``: how far ahead on the smoothed path the DWA's
+    heading term aims (m; s at the present speed; m), see :mod:`planner.fusion`.
     """
 
     dwa: DwaConfig = field(default_factory=DwaConfig)

@@ -484,3 +484,21 @@ def test_an_agv_at_its_margin_from_a_person_at_rest_it_passes_abeam_drives_on(
     assert fp.mode == "arrived", (pose, events)
     assert not any(e.startswith("stuck") for e in events), events
     assert closest >= gap(start) - 0.01   # it never closed in on the person
+
+
+def test_an_obstacle_planned_round_once_is_not_planned_round_again() -> None:
+    # The paper's reconstruction (map R) with its three unknown discs on the path: the DWA
+    # passes a disc the path was planned round. Planning again round it finds the same way
+    # (it used to, once more for the second disc, each time braking for the new path).
+    from sim.paper.experiments import RADIUS as PAPER_RADIUS
+    from sim.paper.experiments import layouts, paper_scenario
+
+    scn = paper_scenario(layouts()["R"], unknown=True, mover=False)
+    ctl = FusionController(scn.grid, scn.goal)
+    ep = run_episode(scn, ctl, radius=PAPER_RADIUS, max_time_s=120.0)
+    assert ep.reached
+    assert ep.collisions == 0
+    blocked = [e.split(" for ")[0] for d in ctl.decisions for e in d.events
+               if e.startswith("planned (path blocked by an obstacle")]
+    assert blocked, "the discs block the first path"
+    assert len(blocked) == len(set(blocked)), blocked

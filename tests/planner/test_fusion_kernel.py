@@ -10,11 +10,15 @@ import pytest
 from planner.dwa import DwaMap, refine_grid
 from planner.fusion_kernel import (
     clearance_at,
+    crossing_speed,
+    curve_point_from,
     first_blocking,
     nearest_gap,
     polyline_distance,
     segment_clear,
+    speed_profile,
     stamp_discs,
+    stand_speed,
     suffix_lengths,
     threatened,
 )
@@ -93,7 +97,68 @@ def test_first_blocking_is_the_first_slow_obstacle_on_the_way_ahead() -> None:
                    for i in range(keep)) < r + 0.4:
                 expect = o
                 break
-        assert first_blocking(x, y, path, index, rows, 0.1, look, 0.4) == expect
+        assert first_blocking(x, y, path, index, rows, 0.1, look, 0.4, _NO_DISCS, 0.0) \
+            == expect
+        # an obstacle the path was planned round (a stamp within known_m) does not count
+        if expect >= 0:
+            known = rows[[expect], :][:, [0, 1, 4]] + np.array([[0.2, 0.0, 0.0]])
+            after = first_blocking(x, y, path, index, rows, 0.1, look, 0.4, known, 0.3)
+            assert after != expect
+            assert first_blocking(x, y, path, index, rows, 0.1, look, 0.4, known, 0.1) \
+                == expect
+
+
+_NO_DISCS = np.zeros((0, 3))
+
+
+def test_speed_profile_is_the_arc_speed_lowered_to_brake_in_time() -> None:
+    # 10 m straight, a 2 m stretch of radius 0.5 m, 10 m straight; samples every 0.1 m
+    radius = np.full(221, np.inf)
+    radius[100:121] = 0.5
+    step = np.full(220, 0.1)
+    v = speed_profile(step, radius, 2.0, 0.7, 0.4, 0.1)
+    assert v[100:121] == pytest.approx(0.35)            # w_max r on the arc
+    assert v[121:] == pytest.approx(2.0)                # nothing to brake for after it
+    assert v[0] == pytest.approx(2.0)                   # far enough to brake from the top
+    for k in range(1, 60):                              # the braking curve before it
+        assert v[100 - k] == pytest.approx(min(2.0, math.sqrt(0.35 ** 2 + 2 * 0.4 * 0.1 * k)))
+    # never below the creep speed, even for a corner point (radius 0)
+    radius[50] = 0.0
+    assert speed_profile(step, radius, 2.0, 0.7, 0.4, 0.1)[50] == pytest.approx(0.1)
+
+
+def test_curve_point_from_is_where_a_circle_leaves_the_curve() -> None:
+    curve = np.column_stack([np.arange(0.0, 5.01, 0.1), np.zeros(51)])
+    assert curve_point_from(curve, 0, 0.0, 1.0, 1.5) == 12     # hypot(1.2, 1) >= 1.5
+    assert curve_point_from(curve, 30, 0.0, 0.0, 1.0) == 30    # from the start sample on
+    assert curve_point_from(curve, 0, 0.0, 0.0, 10.0) == 50    # or the last
+
+
+def test_crossing_speed_gives_way_unless_through_in_time() -> None:
+    # the path runs along y = 0 from x = 0; a mover walks down x = 5 at 0.5 m/s
+    curve = np.column_stack([np.arange(0.0, 10.01, 0.1), np.zeros(101)])
+    along = curve[:, 0].copy()
+    no_agility = np.zeros(0)
+
+    def cap(mover_y: float, v: float, vy: float = -0.5) -> float:
+        rows = np.array([[5.0, mover_y, 0.0, vy, 0.3]])
+        return float(crossing_speed(curve, along, 0, 0.0, 0.0, v, rows, no_agility, 0.1,
+                                    0.35, 8.0, 1.0, 0.25, 0.4, 0.1, 2.0))
+
+    # its sweep begins at the first sample within 0.65 m of x = 5 (x = 4.4): stand 0.25 m
+    # short of that
+    stand = float(stand_speed(4.4 - 0.25, 0.0, 0.4, 0.1))
+    assert cap(1.0, 0.5) == pytest.approx(stand)             # it comes in 0.7 s
+    assert cap(40.0, 2.0) == 2.0                            # it comes in 79 s: go
+    assert cap(1.0, 0.5, vy=0.5) == 2.0                     # walking away: go
+    assert cap(1.0, 0.5, vy=0.05) == 2.0                    # too slow to be a mover
+    # an agile one (a person) is left to the people cap
+    rows = np.array([[5.0, 1.0, 0.0, -0.5, 0.3]])
+    assert crossing_speed(curve, along, 0, 0.0, 0.0, 0.5, rows, np.array([1.3]), 0.1, 0.35,
+                          8.0, 1.0, 0.25, 0.4, 0.1, 2.0) == 2.0
+    # an AGV already in its sweep is not held there
+    assert crossing_speed(curve, along, 50, 5.0, 0.0, 0.5, rows, no_agility, 0.1, 0.35,
+                          8.0, 1.0, 0.25, 0.4, 0.1, 2.0) == 2.0
 
 
 def test_threat_and_nearest_gap() -> None:
