@@ -28,10 +28,12 @@ What it does, in order:
    heading at the end of a 3 s rollout, which overshoots a near target and makes the
    AGV crawl). Speed caps that the paper does not have keep its 2 m/s dynamics on a
    1 m grid: the profile, the braking distance to the final goal, a turn-onto-target
-   speed (the arc through the target tangent to the heading), a speed to stand
-   before the sweep of a mover crossing the path ahead unless the AGV is through
-   1 s before it comes, and, while a slow obstacle blocks the way ahead, a speed to
-   stand short of it (the replan's way round may set off aside).
+   speed (the arc through the path node the AGV heads for, tangent to the heading;
+   not through the look-ahead point, which from beside the path would hold the AGV
+   at a crawl until it is back on it), and a speed to stand before the sweep of a
+   mover crossing the path ahead unless the AGV is through 1 s before it comes. A
+   slow obstacle blocking the way ahead sets no cap of its own: the DWA brakes for
+   it, and the replan sets off round it.
 3. Stops at the final goal within ``goal_tolerance_m``, then turns in place to
    the goal heading (if one is given) within ``heading_tolerance_rad``. The last
    ``approach_radius_m`` are driven by a plain turn-and-roll controller when no
@@ -101,7 +103,6 @@ from planner.fusion_kernel import (
     polyline_distance,
     segment_clear,
     speed_profile,
-    stand_speed,
     suffix_lengths,
     threatened,
     yielding_stand_speed,
@@ -142,8 +143,6 @@ _NO_AGILITY.setflags(write=False)
 _CROSSING_SPARE_S = 1.0
 # and stand this far (m) short of its way
 _CROSSING_SHORT_M = 0.25
-# an AGV whose path is blocked keeps a speed it stands from this far (m) short of the blocker
-_BLOCKED_SHORT_M = 0.5
 # the smoothed path is sampled this often (m)
 _CURVE_STEP_M = 0.1
 # a corner's arc is tried this many times, each time with 3/4 of the tangent length before
@@ -230,9 +229,6 @@ class FusionPlanner(Watchdog, Escapes):
         self._recoveries = 0
         self._streak = 0
         self._blocked_since: float | None = None
-        # the gap (m) between the guarded footprint and the obstacle blocking the path
-        # ahead, while one does (inf: none)
-        self._blocked_gap = math.inf
         self._best_remaining = math.inf
         self._best_time = 0.0
         self._progress_time = 0.0
@@ -346,18 +342,15 @@ class FusionPlanner(Watchdog, Escapes):
             # no reverse speeds; come to rest first
             return self._brake(here, vel, "tracking", "stopping the back-off before driving",
                                events)
+        # the turn onto the target is capped towards the path node, not the look-ahead
+        # point: that lies 1 to 3 m ahead, and from beside the path (a disc passed) the
+        # arc onto it is tight enough to hold the AGV at a crawl until it is back on it
+        turn_to = target if escape is not None else (float(path[self._index, 0]),
+                                                     float(path[self._index, 1]))
         cap = self._people_cap(x, y, th, obs, rows,
-                               self._speed_cap(here, target, profile, remaining,
-                                               turn=True))
+                               self._speed_cap(here, turn_to, profile, remaining, turn=True))
         if len(rows) and on_curve >= 0:
             cap = self._crossing_cap(on_curve, x, y, v, obs, rows, cap)
-        if self._blocked_gap < math.inf:
-            # the way is blocked and a new one will be planned: slow enough to take it
-            # (a way round that sets off aside), standing short of the obstacle if it comes
-            # to that
-            cap = min(cap, max(float(stand_speed(self._blocked_gap - _BLOCKED_SHORT_M, 0.0,
-                                                 dwa.max_accel, dwa.control_period)),
-                               cfg.creep_speed_mps))
         if final and d_goal <= cfg.approach_radius_m and self._clear_around(x, y, rows):
             return self._approach(here, vel, cap, remaining, events)
         bearing = wrap_angle(math.atan2(ty - y, tx - x) - th)
@@ -638,10 +631,7 @@ class FusionPlanner(Watchdog, Escapes):
             _PLANNED_ROUND_M)
         if blocked < 0:
             self._blocked_since = None
-            self._blocked_gap = math.inf
             return
-        self._blocked_gap = math.hypot(rows[blocked, 0] - x, rows[blocked, 1] - y) \
-            - rows[blocked, 4] - cfg.dwa.guard_radius
         if self._blocked_since is None:
             self._blocked_since = t
         elif t - self._blocked_since >= cfg.blocked_after_s and settled:
