@@ -502,3 +502,41 @@ def test_an_obstacle_planned_round_once_is_not_planned_round_again() -> None:
                if e.startswith("planned (path blocked by an obstacle")]
     assert blocked, "the discs block the first path"
     assert len(blocked) == len(set(blocked)), blocked
+
+
+def test_beside_a_straight_path_the_turn_cap_is_set_by_the_path_node_not_the_look_ahead() -> None:
+    # an AGV 0.8 m beside a 15 m straight path, heading along it at 0.6 m/s: the arc onto
+    # the look-ahead point 1.6 m away would cap it below 1 m/s; the arc onto the path node
+    # 14 m ahead leaves it its top speed
+    grid = _open_room()
+    goal = (17.5, 6.0, None)
+    fp = FusionPlanner(grid, goal)
+    fp.step((2.5, 6.0, 0.0), (0.0, 0.0), None, t=0.0)
+    assert len(fp.path) == 2
+    cmd = fp.step((3.5, 6.8, 0.0), (0.6, 0.0), None, t=0.1)
+    assert cmd.decision.mode == "tracking"
+    assert cmd.decision.speed_cap is not None
+    target = cmd.decision.target
+    assert target is not None and math.hypot(target[0] - 3.5, target[1] - 6.8) < 2.0
+    bearing = math.atan2(target[1] - 6.8, target[0] - 3.5)
+    look_ahead_arc = 0.8 * fp.config.dwa.max_yaw_rate * math.hypot(
+        target[0] - 3.5, target[1] - 6.8) / (2.0 * math.sin(abs(bearing)))
+    assert look_ahead_arc < 1.2
+    assert cmd.decision.speed_cap >= 1.9
+
+
+def test_a_blocking_obstacle_sets_no_cap_before_the_replan() -> None:
+    # a disc at rest on the path 4.5 m ahead blocks it; until the replan the AGV keeps the
+    # speed its path allows (the DWA brakes for the disc, the replan goes round it)
+    grid = _open_room()
+    goal = (17.5, 6.0, None)
+    fp = FusionPlanner(grid, goal)
+    fp.step((2.5, 6.0, 0.0), (0.0, 0.0), None, t=0.0)
+    disc = Obstacles.from_points([[8.5, 6.0]], radii=0.4)
+    cmd = fp.step((4.0, 6.0, 0.0), (1.8, 0.0), disc, t=0.1)
+    free = FusionPlanner(grid, goal)
+    free.step((2.5, 6.0, 0.0), (0.0, 0.0), None, t=0.0)
+    alone = free.step((4.0, 6.0, 0.0), (1.8, 0.0), None, t=0.1)
+    assert fp.replans == 0
+    assert cmd.decision.speed_cap == pytest.approx(alone.decision.speed_cap)
+    assert cmd.decision.speed_cap is not None and cmd.decision.speed_cap > 1.9
