@@ -307,20 +307,6 @@ def _by_trial(rows: list[TrialRow], size: int, ctl: str) -> dict[int, TrialRow]:
     return {r.trial: r for r in rows if r.size == size and r.controller == ctl}
 
 
-def _polyline_m(points: npt.NDArray[np.float64]) -> float:
-    """The length (m) of a polyline of (N, 2) points."""
-    return float(np.hypot(*np.diff(points, axis=0).T).sum()) if len(points) > 1 else 0.0
-
-
-def _met(rows: Iterable[TrialRow]) -> tuple[int, int]:
-    """The unknown discs and the movers met on the way, summed over ``rows``."""
-    discs = movers = 0
-    for r in rows:
-        discs += r.discs_met
-        movers += r.movers_met
-    return discs, movers
-
-
 def _median(xs: Sequence[float]) -> float:
     return statistics.median(xs) if xs else math.nan
 
@@ -387,8 +373,7 @@ def _study_tables(rows: list[TrialRow]) -> tuple[Table, Table, BarPanel, list[Sc
                               _f(_median(fl)), _f(_median(ol)), pct(_median(fl), _median(ol)),
                               _f(_mean(ft), 1), _f(_mean(ot), 1), pct(_mean(ft), _mean(ot)),
                               _f(_median(ft), 1), _f(_median(ot), 1),
-                              pct(_median(ft), _median(ot)), f"{faster} of {len(both)}",
-                              f"{met_f[0]} + {met_f[1]}", f"{met_o[0]} + {met_o[1]}"))
+                              pct(_median(ft), _median(ot)), f"{faster} of {len(both)}"))
             key = f"{other}, {size} x {size}"
             lengths[key] = (ol, fl)
             times[key] = (ot, ft)
@@ -400,13 +385,10 @@ def _study_tables(rows: list[TrialRow]) -> tuple[Table, Table, BarPanel, list[Sc
                     "fusion vs other (median length)", "fusion time (s), mean",
                     "other time (s), mean", "fusion vs other (mean time)",
                     "fusion time (s), median", "other time (s), median",
-                    "fusion vs other (median time)", "fusion as fast or faster",
-                    "fusion met (discs + movers)", "other met (discs + movers)"),
+                    "fusion vs other (median time)", "fusion as fast or faster"),
                    tuple(pair_body),
                    "Means and medians over the same maps; fusion vs other: "
-                   "(fusion - other) / other. Met: the unknown discs and movers whose gap to "
-                   f"the footprint came under {MET_WITHIN_M:g} m on the way, summed over "
-                   "the maps. "
+                   "(fusion - other) / other. "
                    "The scatter plots show every pair (below the diagonal: the fusion "
                    "shorter or faster).")
     scatters = [
@@ -668,10 +650,12 @@ def _differences(plans: list[PlanRow], dwa_rows: dict[str, list[RunRow]],
                 f"{fm[1]} of the {len(scn.movers)} movers, improved DWA alone of {dm[0]} and "
                 f"{dm[1]}.")
     out.append(
-        "  Where the fusion is slower than DWA alone it is its speed caps, which the paper "
-        "does not have: it slows for every key point of its path (a corner cap from the "
-        "0.7 rad/s yaw rate, a turn-onto-target cap) and replans round the unknown discs "
-        "that block it, where DWA alone takes whatever way opens at the speed its braking "
+        "  The fusion drives a smoothed path (arcs at its key points) with a speed profile "
+        "from the 0.7 rad/s yaw rate, aims its DWA at a point ahead on it, gives way to a "
+        "mover crossing the path ahead and, while an unknown disc blocks its way, keeps a "
+        "speed it stands from short of it until it has planned round it (once per disc); "
+        "none of this is in the paper. Where the fusion is slower than DWA alone, that is "
+        "where its time goes; DWA alone takes whatever way opens at the speed its braking "
         "distance allows.")
     for size in sorted({r.size for r in study}):
         rate = {c: statistics.fmean(r.success for r in study if r.size == size
