@@ -699,7 +699,8 @@ class FusionPlanner(Watchdog, Escapes):
         the first and of the last), and sample the result every 0.1 m with the top speed
         the AGV can drive there: ``yaw_rate * radius`` on an arc, braking in time for the
         next one (:func:`~planner.fusion_kernel.speed_profile`). A corner with no room for
-        an arc keeps its point, driven at the creep speed."""
+        an arc keeps its point, driven as fast as an arc that rounds it within
+        ``corner_error_m`` allows (the AGV swings out by that much at most)."""
         cfg = self.config
         dwa = cfg.dwa
         need = dwa.guard_radius + cfg.footprint_margin_m
@@ -719,7 +720,7 @@ class FusionPlanner(Watchdog, Escapes):
             arc = self._fillet(path, k, need)
             if arc is None:
                 straight(pts[-1], path[k], k)
-                radius[-1] = 0.0
+                radius[-1] = self._corner_radius(path, k)
                 continue
             samples, r = arc
             straight(pts[-1], samples[0], k)
@@ -738,6 +739,16 @@ class FusionPlanner(Watchdog, Escapes):
         self._curve_speed = speed_profile(np.ascontiguousarray(step), np.array(radius),
                                           self._top_speed, dwa.max_yaw_rate, dwa.max_accel,
                                           cfg.creep_speed_mps)
+
+    def _corner_radius(self, path: npt.NDArray[np.float64], k: int) -> float:
+        """The radius (m) of the arc that rounds node k of ``path`` passing at most
+        ``corner_error_m`` outside it: ``e / (1 / cos(turn / 2) - 1)``, inf where the path
+        runs straight on."""
+        a, p, b = path[k - 1], path[k], path[k + 1]
+        turn = abs(wrap_angle(math.atan2(b[1] - p[1], b[0] - p[0])
+                              - math.atan2(p[1] - a[1], p[0] - a[0])))
+        excess = 1.0 / math.cos(min(turn, 3.0) / 2.0) - 1.0
+        return math.inf if excess <= 1e-12 else self.config.corner_error_m / excess
 
     def _fillet(self, path: npt.NDArray[np.float64], k: int, need: float
                 ) -> tuple[npt.NDArray[np.float64], float] | None:

@@ -60,6 +60,8 @@ class FusionConfig:
     a walkway a wall hides (see the planner's ``walkways``). ``carrot_min_m``,
     ``carrot_time_s``, ``carrot_max_m``: how far ahead on the smoothed path the DWA's
     heading term aims (m; s at the present speed; m), see :mod:`planner.fusion`.
+    ``corner_error_m``: a key point that no arc can round within the path's clearance is
+    driven as fast as an arc that swings out at most this far (m) allows.
     """
 
     dwa: DwaConfig = field(default_factory=DwaConfig)
@@ -73,6 +75,7 @@ class FusionConfig:
     heading_tolerance_rad: float = 0.15
     arrive_speed_mps: float = 0.05
     creep_speed_mps: float = 0.1
+    corner_error_m: float = 0.15
     carrot_min_m: float = 1.0
     carrot_time_s: float = 1.5
     carrot_max_m: float = 3.0

@@ -540,3 +540,22 @@ def test_a_blocking_obstacle_sets_no_cap_before_the_replan() -> None:
     assert fp.replans == 0
     assert cmd.decision.speed_cap == pytest.approx(alone.decision.speed_cap)
     assert cmd.decision.speed_cap is not None and cmd.decision.speed_cap > 1.9
+
+
+def test_a_corner_no_arc_can_round_is_driven_at_the_corner_speed_not_a_creep() -> None:
+    # a 1 m corridor turning 90 degrees: inside the footprint's clearance no arc rounds
+    # the corner, so the AGV brakes for the speed of an arc that swings out 0.15 m at most
+    blocked = np.ones((12, 12), bool)
+    blocked[2, 2:10] = False
+    blocked[2:10, 9] = False
+    grid = GridMap.from_blocked(blocked)
+    fp = FusionPlanner(grid, (9.5, 9.5, None))
+    fp.step((2.5, 2.5, 0.0), (0.0, 0.0), None, t=0.0)
+    assert np.allclose(fp.path, [[2.5, 2.5], [9.5, 2.5], [9.5, 9.5]])
+    cfg = fp.config
+    corner = cfg.dwa.max_yaw_rate * cfg.corner_error_m / (1.0 / math.cos(math.pi / 4) - 1.0)
+    cmd = fp.step((9.3, 2.5, 0.0), (0.4, 0.0), None, t=0.1)
+    assert cmd.decision.speed_cap == pytest.approx(
+        math.sqrt(corner ** 2 + 2.0 * cfg.dwa.max_accel * 0.2), abs=0.02)
+    assert cmd.decision.speed_cap > math.sqrt(cfg.creep_speed_mps ** 2
+                                              + 2.0 * cfg.dwa.max_accel * 0.2) + 0.04
