@@ -325,6 +325,9 @@ class FusionPlanner(Watchdog, Escapes):
         # the DWA's heading term aims at the path node, at its reach, against the next
         # node; or at a point ahead on the smoothed path, against the curve beyond it
         carrot, profile, on_curve = self._carrot(x, y, v)
+        # (the look-ahead may have moved the current key point on)
+        final = self._index >= len(path) - 1
+        tx, ty = float(path[self._index, 0]), float(path[self._index, 1])
         reach = cfg.goal_tolerance_m if final else cfg.node_reach_m
         nxt = None if final else (float(path[self._index + 1, 0]),
                                   float(path[self._index + 1, 1]))
@@ -647,7 +650,9 @@ class FusionPlanner(Watchdog, Escapes):
         1 m beyond it (None if it is the goal), or None where the straight way there does
         not leave the guarded footprint room; the path's top speed where the AGV is
         (m/s, :func:`~planner.fusion_kernel.speed_profile`); and the sample of the smoothed
-        path nearest to the AGV (-1 without one).
+        path nearest to the AGV (-1 without one). An AGV nearest to a sample that leads to
+        a later key point than the current one has passed the current one: the current
+        key point moves on to that one.
 
         The point is ``carrot_min_m`` ahead, or as far as the AGV drives in
         ``carrot_time_s`` at its present speed if that is farther (at most
@@ -661,6 +666,12 @@ class FusionPlanner(Watchdog, Escapes):
                                 x, y)
         if here < 0:
             return None, self._top_speed, -1
+        # on the curve beyond the current key point (round the corner's arc, outside the
+        # key point's tolerance), that key point lies behind the AGV: aimed at, the turn
+        # cap would hold it at a crawl until the watchdog found it stuck
+        node = int(self._curve_node[here])
+        if node > self._index:
+            self._index = min(node, len(self._path) - 1)
         off = math.hypot(curve[here, 0] - x, curve[here, 1] - y)
         ahead = min(max(cfg.carrot_min_m, cfg.carrot_time_s * max(v, 0.0), 2.0 * off),
                     cfg.carrot_max_m)

@@ -559,3 +559,29 @@ def test_a_corner_no_arc_can_round_is_driven_at_the_corner_speed_not_a_creep() -
         math.sqrt(corner ** 2 + 2.0 * cfg.dwa.max_accel * 0.2), abs=0.02)
     assert cmd.decision.speed_cap > math.sqrt(cfg.creep_speed_mps ** 2
                                               + 2.0 * cfg.dwa.max_accel * 0.2) + 0.04
+
+
+def test_an_agv_round_a_corner_outside_its_key_points_tolerance_heads_for_the_next() -> None:
+    # a wall across the room's lower part puts one wide corner into the path; an AGV on
+    # the corner's arc beyond its middle, more than the waypoint tolerance from the key
+    # point, has passed that key point: it heads for the next one at the speed of its
+    # path, not back to the one behind it at a crawl
+    blocked = np.zeros((14, 24), bool)
+    blocked[0, :] = blocked[-1, :] = blocked[:, 0] = blocked[:, -1] = True
+    blocked[:9, 12] = True
+    grid = GridMap.from_blocked(blocked)
+    fp = FusionPlanner(grid, (20.5, 2.5, None))
+    fp.step((3.5, 2.5, 0.0), (0.0, 0.0), None, t=0.0)
+    assert len(fp.path) >= 3
+    curve, node = fp._curve, fp._curve_node
+    key = fp.path[1]
+    beyond = [i for i in range(1, len(curve) - 1) if node[i] == 2
+              and math.hypot(*(curve[i] - key)) > fp.config.waypoint_tolerance_m]
+    assert beyond, "the first corner's arc reaches beyond the waypoint tolerance"
+    i = beyond[0]
+    heading = math.atan2(*(curve[i + 1] - curve[i])[::-1])
+    cmd = fp.step((float(curve[i, 0]), float(curve[i, 1]), heading), (0.8, 0.0), None,
+                  t=0.1)
+    assert cmd.decision.target_index == 2
+    assert cmd.decision.speed_cap is not None
+    assert cmd.decision.speed_cap > 0.5
