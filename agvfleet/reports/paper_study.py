@@ -307,6 +307,15 @@ def _by_trial(rows: list[TrialRow], size: int, ctl: str) -> dict[int, TrialRow]:
     return {r.trial: r for r in rows if r.size == size and r.controller == ctl}
 
 
+def _met(rows: Iterable[TrialRow]) -> tuple[int, int]:
+    """The unknown discs and the movers met on the way, summed over ``rows``."""
+    discs = movers = 0
+    for r in rows:
+        discs += r.discs_met
+        movers += r.movers_met
+    return discs, movers
+
+
 def _median(xs: Sequence[float]) -> float:
     return statistics.median(xs) if xs else math.nan
 
@@ -373,7 +382,8 @@ def _study_tables(rows: list[TrialRow]) -> tuple[Table, Table, BarPanel, list[Sc
                               _f(_median(fl)), _f(_median(ol)), pct(_median(fl), _median(ol)),
                               _f(_mean(ft), 1), _f(_mean(ot), 1), pct(_mean(ft), _mean(ot)),
                               _f(_median(ft), 1), _f(_median(ot), 1),
-                              pct(_median(ft), _median(ot)), f"{faster} of {len(both)}"))
+                              pct(_median(ft), _median(ot)), f"{faster} of {len(both)}",
+                              f"{met_f[0]} + {met_f[1]}", f"{met_o[0]} + {met_o[1]}"))
             key = f"{other}, {size} x {size}"
             lengths[key] = (ol, fl)
             times[key] = (ot, ft)
@@ -385,10 +395,13 @@ def _study_tables(rows: list[TrialRow]) -> tuple[Table, Table, BarPanel, list[Sc
                     "fusion vs other (median length)", "fusion time (s), mean",
                     "other time (s), mean", "fusion vs other (mean time)",
                     "fusion time (s), median", "other time (s), median",
-                    "fusion vs other (median time)", "fusion as fast or faster"),
+                    "fusion vs other (median time)", "fusion as fast or faster",
+                    "fusion met (discs + movers)", "other met (discs + movers)"),
                    tuple(pair_body),
                    "Means and medians over the same maps; fusion vs other: "
-                   "(fusion - other) / other. "
+                   "(fusion - other) / other. Met: the unknown discs and movers whose gap to "
+                   f"the footprint came under {MET_WITHIN_M:g} m on the way, summed over "
+                   "the maps. "
                    "The scatter plots show every pair (below the diagonal: the fusion "
                    "shorter or faster).")
     scatters = [
@@ -558,20 +571,17 @@ def _way(ours: float, paper: float) -> str:
 
 
 # why the fusion is slower than improved DWA alone on the paired 50 x 50 maps, measured
-_SLOWER_50 = (
-    " Measured with the planner's decisions logged step by step on the 50 x 50 "
-    "maps improved DWA alone succeeds on (seed 1), the time the fusion loses "
-    "against driving at 2 m/s, per map: 6.8 s capped for turning back onto its "
-    "path (about 2.5 s of it braking to the goal), 6.8 s accelerating again at "
-    "0.4 m/s^2, 3.4 s where the DWA keeps below the cap for obstacles, 3.0 s "
-    "turning on the spot, 2.6 s slowing for the arcs of its path, 2.5 s giving "
-    "way to movers crossing it and 2.1 s recovering. Each of the 5 discs and 3 "
-    "movers of a map turns it off its path, and at 0.7 rad/s it has to slow to "
-    "get back onto it; improved DWA alone has no path to get back onto, it heads "
-    "on for the goal after a swerve, and it succeeds only on the maps with an "
-    "open way towards the goal, the ones paired here. Replanning is not the "
-    "cause: with no replan round a blocking disc (the DWA left to pass it) the "
-    "paired median was 61.4 s against 51.0 s.")
+
+def _met_reason(maps: int, fusion: tuple[int, int], dwa: tuple[int, int]) -> str:
+    """Why the fusion is slower than improved DWA alone where both succeed, measured: the
+    obstacles each met on those maps."""
+    return (f"On these {maps} maps the fusion came within {MET_WITHIN_M:g} m of {fusion[0]} "
+            f"unknown discs and {fusion[1]} movers, improved DWA alone of {dwa[0]} and "
+            f"{dwa[1]}: the discs and movers are placed on and across the fusion's own "
+            "global path, and DWA alone, heading straight for the goal, succeeds on the "
+            "maps where its way misses most of them (the maps paired here). Each one met "
+            "costs the fusion a swerve or a way round, slowing for the turn at 0.7 rad/s "
+            "and accelerating again at 0.4 m/s^2.")
 
 
 def _differences(plans: list[PlanRow], dwa_rows: dict[str, list[RunRow]],
@@ -676,7 +686,9 @@ def _differences(plans: list[PlanRow], dwa_rows: dict[str, list[RunRow]],
         if paired and f_med > d_med:
             out.append(
                 f"  Paired median time: the fusion {f_med:.1f} s against improved DWA's "
-                f"{d_med:.1f} s, against the paper." + (_SLOWER_50 if size == 50 else ""))
+                f"{d_med:.1f} s, against the paper. " + _met_reason(
+                    len(paired), _met(by_f[i] for i in paired),
+                    _met(by_d[i] for i in paired)))
         f_len = _median([by_f[i].length_m for i in paired])
         d_len = _median([by_d[i].length_m for i in paired])
         if paired and f_len > d_len:
