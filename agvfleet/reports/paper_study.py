@@ -307,6 +307,11 @@ def _by_trial(rows: list[TrialRow], size: int, ctl: str) -> dict[int, TrialRow]:
     return {r.trial: r for r in rows if r.size == size and r.controller == ctl}
 
 
+def _polyline_m(points: npt.NDArray[np.float64]) -> float:
+    """The length (m) of a polyline of (N, 2) points."""
+    return float(np.hypot(*np.diff(points, axis=0).T).sum()) if len(points) > 1 else 0.0
+
+
 def _met(rows: Iterable[TrialRow]) -> tuple[int, int]:
     """The unknown discs and the movers met on the way, summed over ``rows``."""
     discs = movers = 0
