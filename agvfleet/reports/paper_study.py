@@ -575,8 +575,6 @@ def _way(ours: float, paper: float) -> str:
     return "as in the paper" if ours * paper > 0 else "against the paper"
 
 
-# why the fusion is slower than improved DWA alone on the paired 50 x 50 maps, measured
-
 def _met_reason(maps: int, fusion: tuple[int, int], dwa: tuple[int, int]) -> str:
     """Why the fusion is slower than improved DWA alone where both succeed, measured: the
     obstacles each met on those maps."""
