@@ -42,7 +42,10 @@ What it does, in order:
    a target more than ``turn_in_place_rad`` off the heading is first faced by
    turning on the spot (the speed cap has slowed the AGV to a creep by then); in
    a tight spot (walls within 0.25 m of the guarded footprint) already one more
-   than ``tight_turn_rad`` off, since creeping forward there only closes in.
+   than ``tight_turn_rad`` off, since creeping forward there only closes in;
+   and before it has first rolled towards this goal, one more than
+   ``start_turn_rad`` off: an AGV that sets off from a station with its target
+   still 1 rad aside swings past the arc it should follow and has to turn round.
    An AGV at rest inside its safety margin by a wall or an obstacle at rest,
    whose DWA would have it stand, first backs out of the margin; one that the
    people cap holds at rest beside a person at rest first turns past them
@@ -224,6 +227,9 @@ class FusionPlanner(Watchdog, Escapes):
         self._curve_along = np.zeros(0)
         self._curve_speed = np.zeros(0)
         self._index = 0
+        # whether the AGV has set off towards this goal: driven faster than the creep
+        # speed, or turned past people by the people rule
+        self._rolled = False
         self._mode: Mode = "tracking"
         self._replans = -1
         self._recoveries = 0
@@ -359,14 +365,20 @@ class FusionPlanner(Watchdog, Escapes):
         bearing = wrap_angle(math.atan2(ty - y, tx - x) - th)
         tight = self._clearance(x, y) < dwa.guard_radius + 0.25
         limit = cfg.tight_turn_rad if tight else cfg.turn_in_place_rad
+        if v > cfg.creep_speed_mps:
+            self._rolled = True
         if cap <= cfg.creep_speed_mps and abs(v) <= cfg.creep_speed_mps and escape is None \
                 and obs.agility is not None and not self._moving_near(x, y, rows):
             aside = self._heading_past_people(x, y, th, th + bearing, rows, obs.agility,
                                               limit)
             if aside is not None and abs(wrap_angle(aside - th)) > PAST_PEOPLE_TURN_RAD:
+                # the people rule has set the heading to leave by: facing the target
+                # first would turn the AGV back
+                self._rolled = True
                 return self._turn_towards(here, vel, wrap_angle(aside - th), remaining, events,
                                           towards=PAST_PEOPLE_WHAT)
-        if (abs(bearing) > limit and abs(v) <= cfg.creep_speed_mps
+        spin = limit if self._rolled else min(limit, cfg.start_turn_rad)
+        if (abs(bearing) > spin and abs(v) <= cfg.creep_speed_mps
                 and not self._moving_near(x, y, rows)):
             # a DWA scores the heading at the end of its rollouts and, with the yaw rate it
             # has now, may go the long way round; a circle turns on the spot, the short way

@@ -82,6 +82,7 @@ class FusionConfig:
     approach_radius_m: float = 1.0
     turn_in_place_rad: float = 1.2
     tight_turn_rad: float = 0.3
+    start_turn_rad: float = 0.3
     blocked_lookahead_m: float = 4.0
     blocked_after_s: float = 1.5
     static_speed_mps: float = 0.1

@@ -585,3 +585,19 @@ def test_an_agv_round_a_corner_outside_its_key_points_tolerance_heads_for_the_ne
     assert cmd.decision.target_index == 2
     assert cmd.decision.speed_cap is not None
     assert cmd.decision.speed_cap > 0.5
+
+
+def test_an_agv_setting_off_faces_its_way_closer_than_once_under_way() -> None:
+    # at rest with the target 0.8 rad aside, an AGV that has not rolled yet turns on the
+    # spot (start_turn_rad 0.3); one that has driven towards this goal and slowed to a
+    # creep with the same bearing drives on (turn_in_place_rad 1.2)
+    grid = _open_room()
+    goal = (17.5, 6.0, None)
+    fresh = FusionPlanner(grid, goal)
+    cmd = fresh.step((2.5, 6.0, 0.8), (0.0, 0.0), None, t=0.0)
+    assert cmd.decision.reason.startswith("turning on the spot"), cmd.decision.reason
+    rolled = FusionPlanner(grid, goal)
+    rolled.step((2.5, 6.0, 0.0), (0.0, 0.0), None, t=0.0)
+    rolled.step((2.6, 6.0, 0.0), (0.5, 0.0), None, t=0.1)
+    cmd = rolled.step((2.7, 6.0, 0.8), (0.05, 0.0), None, t=0.2)
+    assert cmd.decision.reason.startswith("DWA"), cmd.decision.reason
