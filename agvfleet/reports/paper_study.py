@@ -17,7 +17,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import numpy.typing as npt
 
 from agvfleet.reports.paper import (
     BarPanel,
@@ -33,6 +32,7 @@ from agvfleet.reports.paper import (
     write_markdown,
 )
 from planner.dwa import DwaConfig
+from planner.fusion_kernel import suffix_lengths
 from sim.paper.experiments import (
     MET_WITHIN_M,
     RADIUS,
@@ -307,9 +307,10 @@ def _by_trial(rows: list[TrialRow], size: int, ctl: str) -> dict[int, TrialRow]:
     return {r.trial: r for r in rows if r.size == size and r.controller == ctl}
 
 
-def _polyline_m(points: npt.NDArray[np.float64]) -> float:
-    """The length (m) of a polyline of (N, 2) points."""
-    return float(np.hypot(*np.diff(points, axis=0).T).sum()) if len(points) > 1 else 0.0
+def _both_succeeded(a: dict[int, TrialRow], b: dict[int, TrialRow]) -> list[int]:
+    """The trials (of :func:`_by_trial`) on which both controllers succeeded: the pairs
+    the paired table and the text compare."""
+    return [t for t in a if a[t].success and t in b and b[t].success]
 
 
 def _met(rows: Iterable[TrialRow]) -> tuple[int, int]:
@@ -376,7 +377,7 @@ def _study_tables(rows: list[TrialRow]) -> tuple[Table, Table, BarPanel, list[Sc
         fus = _by_trial(rows, size, "fusion")
         for other in ctls[1:]:
             oth = _by_trial(rows, size, other)
-            both = [t for t in fus if fus[t].success and t in oth and oth[t].success]
+            both = _both_succeeded(fus, oth)
             fl, ol = [fus[t].length_m for t in both], [oth[t].length_m for t in both]
             ft, ot = [fus[t].time_s for t in both], [oth[t].time_s for t in both]
             faster = sum(a <= b for a, b in zip(ft, ot, strict=True))
@@ -659,8 +660,8 @@ def _differences(plans: list[PlanRow], dwa_rows: dict[str, list[RunRow]],
         if fe.length_m > dwa_alone.length_m or fe.time_s > dwa_alone.time_s:
             scn = paper_scenario(maps[m], unknown=True, mover=True)
             fm, dm = obstacles_met(scn, fe), obstacles_met(scn, dwa_alone)
-            planned = ("" if fus.global_path is None else
-                       f"its first global path was {_polyline_m(fus.global_path):.3f} m, ")
+            planned = ("" if fus.global_path is None else "its first global path was "
+                       f"{float(suffix_lengths(fus.global_path)[0]):.3f} m, ")
             out.append(
                 f"  Where it is not the paper's way: {planned}it drove {fe.length_m:.3f} m "
                 f"with {fus.replans} replans round what blocked it; it came within "
@@ -681,7 +682,7 @@ def _differences(plans: list[PlanRow], dwa_rows: dict[str, list[RunRow]],
                    + ", ".join(f"{v:.0%} for {c}" for c, v in rate.items()) + ".")
         by_f = _by_trial(study, size, "fusion")
         by_d = _by_trial(study, size, "improved DWA")
-        paired = [i for i in by_f if i in by_d and by_f[i].success and by_d[i].success]
+        paired = _both_succeeded(by_f, by_d)
         f_med = _median([by_f[i].time_s for i in paired])
         d_med = _median([by_d[i].time_s for i in paired])
         if paired and f_med > d_med:
