@@ -98,6 +98,7 @@ from planner.fusion_types import RECOVERING_MODES
 from planner.global_planner import plan_path
 from planner.grid import GridMap
 from planner.kinematics import limit_command
+from planner.obstacle_memory import ObstacleMemory
 
 __all__ = [
     "ORDER_ACTIONS",
@@ -219,6 +220,11 @@ class AgentController(InstantActionHandling, StateReporting):
                                       speed_mps=dwa.max_speed, radius_m=dwa.robot_radius)
         self._target: NodeTarget | None = None
         self._decision: Decision | None = None
+        # the slow obstacles (a pallet, a person standing) the AGV has met off the map:
+        # every planner of its legs and detours stamps into this one and forgets by its
+        # rules, so that a fresh plan (after a hold, at the next node) does not send the
+        # AGV back into the aisle the last plan went round
+        self._memory = FusionPlanner.new_memory(self.known.plan_grid, self.fusion)
         self._mode = "idle"
         self._loads: tuple[Load, ...] = ()
         self._load_kg = 0.0
@@ -275,6 +281,12 @@ class AgentController(InstantActionHandling, StateReporting):
     def load_kg(self) -> float:
         """The mass on board, kg: the loads' weights (a load without one counts 0)."""
         return self._load_kg
+
+    @property
+    def obstacle_memory(self) -> ObstacleMemory:
+        """The slow obstacles off the map the AGV's planners have stamped and not yet
+        forgotten (shared by all of them, see :class:`~planner.obstacle_memory.ObstacleMemory`)."""
+        return self._memory
 
     @property
     def held(self) -> str | None:
@@ -481,7 +493,7 @@ class AgentController(InstantActionHandling, StateReporting):
         if d.planner is None:
             d.planner = FusionPlanner(self.grid, (d.x, d.y, None), config=self.fusion,
                                       plan_grid=self.known.plan_grid, local_map=self.known.local,
-                                      fine_grid=self.known.fine)
+                                      fine_grid=self.known.fine, memory=self._memory)
         peers = others if isinstance(others, Peers) else (
             Peers.of(others, stamp=t) if others else _NO_PEERS)
         obstacles = self._merger.merge(obs.sensed, peers, me=(self._x, self._y),
@@ -562,6 +574,7 @@ class AgentController(InstantActionHandling, StateReporting):
                 # the planner keeps every obstacle it stamped; one that has gone away would
                 # block it for ever, so plan afresh with only what is sensed now
                 target.planner = None
+                self._memory = FusionPlanner.new_memory(self.known.plan_grid, self.fusion)
                 self._no_path_since = t
         elif decision.mode not in RECOVERING_MODES:
             self._watch_progress(decision, t)
@@ -660,7 +673,7 @@ class AgentController(InstantActionHandling, StateReporting):
         return FusionPlanner(self.grid, (target.x, target.y, target.theta), config=cfg,
                              plan_grid=self.known.plan_grid, local_map=self.known.local,
                              fine_grid=self.known.fine, search=self.known.search,
-                             walkways=self.known.walkways)
+                             walkways=self.known.walkways, memory=self._memory)
 
     def _traverse(self, t: float) -> None:
         node = self._ctx.next_node

@@ -81,15 +81,17 @@ def _merge_into(sxy: FloatArray, svel: FloatArray, srad: FloatArray,
                 skind: npt.NDArray[np.int8], kinded: bool, peers: FloatArray, skip: int,
                 x: float, y: float, t: float, horizon: float, speed: float, own_r: float,
                 dedup: float, max_dt: float, margin: float, person: float, out: FloatArray,
-                agility: FloatArray) -> int:
-    """Write x, y, vx, vy, radius rows into ``out`` and their agility into ``agility``
-    (sensed first); the number written."""
+                agility: FloatArray, fleet: npt.NDArray[np.bool_]) -> int:
+    """Write x, y, vx, vy, radius rows into ``out``, their agility into ``agility`` and
+    whether each is an AGV of the fleet into ``fleet`` (sensed first); the number
+    written."""
     n_s = sxy.shape[0]
     for i in range(n_s):
         out[i, 0], out[i, 1] = sxy[i, 0], sxy[i, 1]
         out[i, 2], out[i, 3] = svel[i, 0], svel[i, 1]
         out[i, 4] = srad[i] + margin
         agility[i] = person if kinded and skind[i] == PERSON_KIND else 0.0
+        fleet[i] = kinded and skind[i] == AGV_KIND
     k = n_s
     for j in range(peers.shape[0]):
         if j == skip:
@@ -120,6 +122,7 @@ def _merge_into(sxy: FloatArray, svel: FloatArray, srad: FloatArray,
             out[k, 2], out[k, 3] = v * math.cos(qh), v * math.sin(qh)
             out[k, 4] = r + margin
             agility[k] = 0.0
+            fleet[k] = True
             k += 1
     return int(k)
 
@@ -144,6 +147,7 @@ class ObstacleMerger:
         self._reach = (float(horizon_s), float(speed_mps), float(radius_m))
         self._out = np.empty((32, 5))
         self._agility = np.empty(32)
+        self._fleet = np.empty(32, dtype=np.bool_)
 
     def merge(self, sensed: SensedLike | None, peers: Peers, *, me: tuple[float, float],
               skip: str | None = None, t: float = 0.0) -> Obstacles:
@@ -160,18 +164,19 @@ class ObstacleMerger:
         n_s, n_p = len(sxy), len(peers)
         if n_s == 0 and (n_p == 0 or (n_p == 1 and skip in peers.index)):
             return _NONE
-        out, agility = self._out, self._agility
+        out, agility, fleet = self._out, self._agility, self._fleet
         if len(out) < n_s + n_p:
             out = self._out = np.empty((2 * (n_s + n_p), 5))
             agility = self._agility = np.empty(2 * (n_s + n_p))
+            fleet = self._fleet = np.empty(2 * (n_s + n_p), dtype=np.bool_)
         skip_row = peers.index.get(skip, -1) if skip is not None else -1
         k = _merge_into(sxy, svel, srad, kind if kind is not None else _EMPTY_KIND,
                         kind is not None, peers.packed, skip_row, me[0], me[1], t,
                         *self._reach, cfg.dedup_m, cfg.max_extrapolation_s, cfg.margin_m,
-                        cfg.person_speed_mps, out, agility)
+                        cfg.person_speed_mps, out, agility, fleet)
         if k == 0:
             return _NONE
-        return Obstacles.from_rows(out[:k], agility[:k])
+        return Obstacles.from_rows(out[:k], agility[:k], fleet[:k])
 
 
 def merge_obstacles(sensed: SensedLike | None, peers: Peers, *, me: tuple[float, float],
@@ -185,4 +190,5 @@ def merge_obstacles(sensed: SensedLike | None, peers: Peers, *, me: tuple[float,
     if not len(obs):
         return obs
     return Obstacles.from_rows(obs.packed().copy(),
-                               None if obs.agility is None else obs.agility.copy())
+                               None if obs.agility is None else obs.agility.copy(),
+                               None if obs.fleet is None else obs.fleet.copy())

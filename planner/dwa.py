@@ -213,7 +213,10 @@ class Obstacles:
     direction, whatever its velocity now (a person, who may turn or step out: about
     1.3 m/s; 0 for a pallet, or an AGV that follows the same rules as this one). The DWA
     predicts along the velocity; the fusion planner keeps a speed from which it stands
-    before an agile obstacle could reach it.
+    before an agile obstacle could reach it. ``fleet``, when given, is (N,) bool: whether
+    each obstacle is an AGV of this AGV's own fleet, whose way across this one's the
+    fleet's traffic rules settle (the fusion planner does not give way to it as to an
+    unknown mover crossing its path).
 
     Example: ``Obstacles.from_points([[3.0, 1.0]], velocities=[[0.0, 0.5]], radii=0.3)``.
     """
@@ -223,6 +226,7 @@ class Obstacles:
     radius: npt.NDArray[np.float64]
     rows: npt.NDArray[np.float64] | None = field(default=None, repr=False)
     agility: npt.NDArray[np.float64] | None = field(default=None, repr=False)
+    fleet: npt.NDArray[np.bool_] | None = field(default=None, repr=False)
 
     @classmethod
     def none(cls) -> Obstacles:
@@ -257,17 +261,21 @@ class Obstacles:
 
     @classmethod
     def from_rows(cls, rows: npt.NDArray[np.float64],
-                  agility: npt.NDArray[np.float64] | None = None) -> Obstacles:
+                  agility: npt.NDArray[np.float64] | None = None,
+                  fleet: npt.NDArray[np.bool_] | None = None) -> Obstacles:
         """Obstacles viewing a C-contiguous float64 (N, 5) array of x, y, vx, vy, radius
-        (m, m/s) and an (N,) agility (m/s) if any, trusted to be finite with radii and
-        agility >= 0 (a merger that built them checked)."""
+        (m, m/s), an (N,) agility (m/s) and an (N,) fleet mask if any, trusted to be
+        finite with radii and agility >= 0 (a merger that built them checked)."""
         if rows.ndim != 2 or rows.shape[1] != 5 or rows.dtype != np.float64 \
                 or not rows.flags.c_contiguous:
             raise DwaInputError(f"obstacle rows must be a C-contiguous float64 (N, 5) array, "
                                 f"got {rows.dtype} {rows.shape}")
         if agility is not None and agility.shape != (len(rows),):
             raise DwaInputError(f"obstacle agility must be ({len(rows)},), got {agility.shape}")
-        return cls(rows[:, 0:2], rows[:, 2:4], rows[:, 4], rows, agility)
+        if fleet is not None and (fleet.shape != (len(rows),) or fleet.dtype != np.bool_):
+            raise DwaInputError(f"the obstacles' fleet mask must be ({len(rows)},) bool, got "
+                                f"{fleet.dtype} {fleet.shape}")
+        return cls(rows[:, 0:2], rows[:, 2:4], rows[:, 4], rows, agility, fleet)
 
     def __len__(self) -> int:
         return len(self.xy)

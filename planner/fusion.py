@@ -31,7 +31,8 @@ What it does, in order:
    speed (the arc through the path node the AGV heads for, tangent to the heading;
    not through the look-ahead point, which from beside the path would hold the AGV
    at a crawl until it is back on it), and a speed to stand before the sweep of a
-   mover crossing the path ahead unless the AGV is through 1 s before it comes. A
+   mover crossing the path ahead unless the AGV is through 1 s before it comes (not
+   for an AGV of the fleet, ``Obstacles.fleet``: the traffic rules settle that). A
    slow obstacle blocking the way ahead sets no cap of its own: the DWA brakes for
    it, and the replan sets off round it.
 3. Stops at the final goal within ``goal_tolerance_m``, then turns in place to
@@ -42,10 +43,12 @@ What it does, in order:
    a target more than ``turn_in_place_rad`` off the heading is first faced by
    turning on the spot (the speed cap has slowed the AGV to a creep by then); in
    a tight spot (walls within 0.25 m of the guarded footprint) already one more
-   than ``tight_turn_rad`` off, since creeping forward there only closes in;
-   and before it has first rolled towards this goal, one more than
-   ``start_turn_rad`` off: an AGV that sets off from a station with its target
-   still 1 rad aside swings past the arc it should follow and has to turn round.
+   than ``tight_turn_rad`` off, since creeping forward there only closes in.
+   Setting off towards a goal, the AGV aims at the path node (the paper's way)
+   until it first faces the look-ahead point within ``start_turn_rad``: aimed at
+   a point 1 m ahead on the smoothed path from a station with its way 1 rad
+   aside, the DWA swings it past the path's first arc until it faces away from
+   the next key point and has to turn round.
    An AGV at rest inside its safety margin by a wall or an obstacle at rest,
    whose DWA would have it stand, first backs out of the margin; one that the
    people cap holds at rest beside a person at rest first turns past them
@@ -142,6 +145,8 @@ _NO_ROWS.setflags(write=False)
 _NO_OBSTACLES = Obstacles.none()
 _NO_AGILITY = np.zeros(0)
 _NO_AGILITY.setflags(write=False)
+_NO_FLEET = np.zeros(0, dtype=np.bool_)
+_NO_FLEET.setflags(write=False)
 # give way to a mover unless through this long (s) before it comes
 _CROSSING_SPARE_S = 1.0
 # and stand this far (m) short of its way
@@ -173,13 +178,17 @@ class FusionPlanner(Watchdog, Escapes):
             near one the AGV cannot see it keeps a speed it stands from before such a
             person reaches it (as for a person it sees: ``agile_*``, within the sight
             range).
+        memory: the obstacle memory to stamp into and plan on, made for ``plan_grid``
+            (:meth:`new_memory`), to share among one AGV's planners one after the other;
+            None makes one here.
     """
 
     def __init__(self, grid: GridMap, goal: tuple[float, float, float | None], *,
                  config: FusionConfig | None = None, plan_grid: GridMap | None = None,
                  local_map: DwaMap | None = None, fine_grid: GridMap | None = None,
                  search: SearchWorkspace | None = None,
-                 walkways: npt.NDArray[np.float64] | None = None) -> None:
+                 walkways: npt.NDArray[np.float64] | None = None,
+                 memory: ObstacleMemory | None = None) -> None:
         self.config = cfg = config if config is not None else FusionConfig()
         gx, gy, gth = goal
         if not (math.isfinite(gx) and math.isfinite(gy)) or (
@@ -209,9 +218,10 @@ class FusionPlanner(Watchdog, Escapes):
         self._field = local_map.padded_clearance
         self._geom = local_map.geometry
         self._dwa_ws = DwaWorkspace(cfg.dwa)
-        self._memory = ObstacleMemory(plan, footprint_m=radius,
-                                      forget_after_s=cfg.forget_after_s,
-                                      clear_range_m=cfg.forget_near_m)
+        if memory is not None and memory.base is not plan:
+            raise DwaInputError("memory must stamp the planner's own plan grid (give the "
+                                "plan_grid the memory was made for)")
+        self._memory = memory if memory is not None else self.new_memory(plan, cfg)
         self._top_speed = cfg.sight_speed
         self._walkways = self._in_grid_frame(walkways)
         d = cfg.dwa
@@ -227,8 +237,9 @@ class FusionPlanner(Watchdog, Escapes):
         self._curve_along = np.zeros(0)
         self._curve_speed = np.zeros(0)
         self._index = 0
-        # whether the AGV has set off towards this goal: driven faster than the creep
-        # speed, or turned past people by the people rule
+        # whether the AGV has set off towards this goal: faced the look-ahead point
+        # within start_turn_rad, passed the first key point, or turned past people by the
+        # people rule (until then the DWA aims at the path node)
         self._rolled = False
         self._mode: Mode = "tracking"
         self._replans = -1
@@ -248,6 +259,16 @@ class FusionPlanner(Watchdog, Escapes):
         self._failed_reason = ""
 
     # ------------------------------------------------------------------ public
+    @staticmethod
+    def new_memory(plan_grid: GridMap, config: FusionConfig) -> ObstacleMemory:
+        """An empty obstacle memory on ``plan_grid`` with ``config``'s footprint and
+        forgetting rules: what a planner makes for itself unless it is given one (an agent
+        gives all the planners of its legs one, so that a fresh plan does not forget the
+        pallet the last one went round)."""
+        return ObstacleMemory(plan_grid, footprint_m=config.dwa.robot_radius,
+                              forget_after_s=config.forget_after_s,
+                              clear_range_m=config.forget_near_m)
+
     @property
     def mode(self) -> Mode:
         """The present mode."""
@@ -337,7 +358,12 @@ class FusionPlanner(Watchdog, Escapes):
         reach = cfg.goal_tolerance_m if final else cfg.node_reach_m
         nxt = None if final else (float(path[self._index + 1, 0]),
                                   float(path[self._index + 1, 1]))
-        if carrot is not None:
+        if carrot is not None and not self._rolled and (
+                self._index > 1 or abs(wrap_angle(math.atan2(carrot[0][1] - y,
+                                                             carrot[0][0] - x) - th))
+                <= cfg.start_turn_rad):
+            self._rolled = True
+        if carrot is not None and self._rolled:
             (tx, ty), nxt = carrot
             reach = cfg.node_reach_m if nxt is not None else cfg.goal_tolerance_m
         escape = self._escape_point(x, y, rows, t)
@@ -365,8 +391,6 @@ class FusionPlanner(Watchdog, Escapes):
         bearing = wrap_angle(math.atan2(ty - y, tx - x) - th)
         tight = self._clearance(x, y) < dwa.guard_radius + 0.25
         limit = cfg.tight_turn_rad if tight else cfg.turn_in_place_rad
-        if v > cfg.creep_speed_mps:
-            self._rolled = True
         if cap <= cfg.creep_speed_mps and abs(v) <= cfg.creep_speed_mps and escape is None \
                 and obs.agility is not None and not self._moving_near(x, y, rows):
             aside = self._heading_past_people(x, y, th, th + bearing, rows, obs.agility,
@@ -377,8 +401,7 @@ class FusionPlanner(Watchdog, Escapes):
                 self._rolled = True
                 return self._turn_towards(here, vel, wrap_angle(aside - th), remaining, events,
                                           towards=PAST_PEOPLE_WHAT)
-        spin = limit if self._rolled else min(limit, cfg.start_turn_rad)
-        if (abs(bearing) > spin and abs(v) <= cfg.creep_speed_mps
+        if (abs(bearing) > limit and abs(v) <= cfg.creep_speed_mps
                 and not self._moving_near(x, y, rows)):
             # a DWA scores the heading at the end of its rollouts and, with the yaw rate it
             # has now, may go the long way round; a circle turns on the spot, the short way
@@ -708,8 +731,9 @@ class FusionPlanner(Watchdog, Escapes):
         top = self._top_speed
         ahead = top * dwa.control_period + top * top / (2.0 * max(dwa.max_accel, 1e-6)) + 1.0
         agility = obs.agility if obs.agility is not None else _NO_AGILITY
+        fleet = obs.fleet if obs.fleet is not None else _NO_FLEET
         return float(crossing_speed(self._curve, self._curve_along, here, x, y, v, rows,
-                                    agility,
+                                    agility, fleet,
                                     cfg.static_speed_mps, dwa.guard_radius, ahead,
                                     _CROSSING_SPARE_S, _CROSSING_SHORT_M,
                                     dwa.max_accel,

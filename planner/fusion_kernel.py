@@ -457,7 +457,8 @@ def _travel_time(distance: float, v: float, top: float, accel: float) -> float:
 @numba.njit(cache=True, error_model="numpy")
 def crossing_speed(curve: FloatArray, along: FloatArray, here: int, x: float, y: float,
                    v: float,
-                   obstacles: FloatArray, agility: FloatArray, slow_mps: float,
+                   obstacles: FloatArray, agility: FloatArray,
+                   fleet: npt.NDArray[np.bool_], slow_mps: float,
                    own_reach: float, lookahead_m: float, spare_s: float, short_m: float,
                    accel: float,
                    reaction_s: float, top: float) -> float:
@@ -469,8 +470,10 @@ def crossing_speed(curve: FloatArray, along: FloatArray, here: int, x: float, y:
 
     The path is the samples ``curve`` (K, 2) from sample ``here``, ``along`` their
     lengths along it, as far as ``lookahead_m``. Obstacles no faster than ``slow_mps``
-    stand (the DWA and the replanning go round them), and an agile one (``agility`` > 0,
-    a person) has its own cap (:func:`agile_speed`); ``agility`` may be empty."""
+    stand (the DWA and the replanning go round them), an agile one (``agility`` > 0,
+    a person) has its own cap (:func:`agile_speed`), and for an AGV of the fleet
+    (``fleet``) the traffic rules settle who goes first; ``agility`` and ``fleet`` may be
+    empty."""
     cap = top
     n = curve.shape[0]
     s0 = along[here]
@@ -481,6 +484,8 @@ def crossing_speed(curve: FloatArray, along: FloatArray, here: int, x: float, y:
         if speed2 <= slow_mps * slow_mps:
             continue
         if o < agility.shape[0] and agility[o] > 0.0:
+            continue
+        if o < fleet.shape[0] and fleet[o]:
             continue
         reach = obstacles[o, 4] + own_reach
         if _track_within(x - obstacles[o, 0], y - obstacles[o, 1], ux, uy, speed2, reach):

@@ -59,7 +59,9 @@ class FusionConfig:
     ``walker_radius_m``: the size (m, margin included) of a person who may step out from
     a walkway a wall hides (see the planner's ``walkways``). ``carrot_min_m``,
     ``carrot_time_s``, ``carrot_max_m``: how far ahead on the smoothed path the DWA's
-    heading term aims (m; s at the present speed; m), see :mod:`planner.fusion`.
+    heading term aims (m; s at the present speed; m), see :mod:`planner.fusion`;
+    ``start_turn_rad``: setting off, the DWA aims at the path node instead until the AGV
+    has faced the look-ahead point within this (rad).
     ``corner_error_m``: a key point that no arc can round within the path's clearance is
     driven as fast as an arc that swings out at most this far (m) allows.
     """
@@ -98,7 +100,7 @@ class FusionConfig:
     give_up_after_s: float | None = None
     replan_retry_s: float = 2.0
     stamp_radius_m: float = 2.0
-    forget_after_s: float = 20.0
+    forget_after_s: float = 60.0
     forget_near_m: float = 2.5
     sight_range_m: float | None = None
     oncoming_speed_mps: float = 1.3

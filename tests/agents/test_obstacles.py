@@ -198,3 +198,42 @@ def test_a_sensed_person_is_agile_and_nothing_else_is() -> None:
                                                                   me=(4.0, 5.0))
     assert obs.agility is not None
     np.testing.assert_array_equal(obs.agility, [1.4, 0.0, 0.0, 0.0])
+    # the sensed AGV and the reported one are the fleet's; person and pallet are not
+    assert obs.fleet is not None
+    np.testing.assert_array_equal(obs.fleet, [False, False, True, True])
+    # without kinds nothing sensed is known to be an AGV of the fleet
+    plain = ObstacleMerger().merge(_sensed([(5.0, 5.0)], None), peers, me=(4.0, 5.0))
+    assert plain.fleet is not None
+    np.testing.assert_array_equal(plain.fleet, [False, True])
+
+
+def test_a_fresh_plan_after_a_hold_remembers_the_pallet_the_last_plan_went_round() -> None:
+    # an island splits the room into a south and a north corridor; a pallet fills the
+    # south one, which is the short way, and the sensor sees it only from 6 m
+    radius = 0.4
+    grid = room_with_walls([(8.0, 4.0, 22.0, 12.0)])
+    pallet = [(15.0, y) for y in np.arange(0.5, 4.0, 0.25)]
+
+    def sensed(t: float, pose: tuple[float, float, float]) -> Sensed | None:
+        seen = [p for p in pallet if math.hypot(p[0] - pose[0], p[1] - pose[1]) <= 6.0]
+        return _sensed(seen, None, radius=0.2) if seen else None
+
+    ctl = AgentController(serial="agv01", grid=grid, start_pose=(3.0, 2.0, 0.0),
+                          radius_m=radius)
+    ctl.on_order(order("o1", [Waypoint("a", 3.0, 2.0), Waypoint("b", 27.0, 2.0)]), 0.0)
+    # round the north corridor, out of the pallet's sight, the traffic layer holds it
+    tr = drive(ctl, Trace(pose=(3.0, 2.0, 0.0)), seconds=60.0, sensed=sensed,
+               until=lambda c: c.pose[1] > 6.5)
+    assert ctl.pose[1] > 6.5 and len(ctl.obstacle_memory) >= 1
+    ctl.hold("yielding to agv02")
+    tr = drive(ctl, tr, seconds=2.0, sensed=sensed)
+    ctl.release()
+    back = len(tr.poses)
+    tr = drive(ctl, tr, seconds=120.0, sensed=sensed,
+               until=lambda c: not c.order_context.executing)
+    assert ctl.order_context.last_node_id == "b"
+    # the fresh plan went on round the north: it did not drive back south to the pallet
+    after = tr.xy()[back:]
+    assert not ((after[:, 1] < 4.0) & (after[:, 0] < 22.0)).any()
+    gaps = [math.hypot(x - px, y - py) for x, y in tr.xy() for px, py in pallet]
+    assert min(gaps) > radius

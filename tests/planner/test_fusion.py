@@ -587,17 +587,42 @@ def test_an_agv_round_a_corner_outside_its_key_points_tolerance_heads_for_the_ne
     assert cmd.decision.speed_cap > 0.5
 
 
-def test_an_agv_setting_off_faces_its_way_closer_than_once_under_way() -> None:
-    # at rest with the target 0.8 rad aside, an AGV that has not rolled yet turns on the
-    # spot (start_turn_rad 0.3); one that has driven towards this goal and slowed to a
-    # creep with the same bearing drives on (turn_in_place_rad 1.2)
+def test_an_agv_setting_off_aims_at_its_key_point_until_it_faces_the_smoothed_path() -> None:
+    # at rest with its way 0.8 rad aside (less than turn_in_place_rad), an AGV that has not
+    # set off yet drives at once, aiming at the path node as the paper's DWA does: aimed at
+    # the look-ahead point 1 m ahead, it would swing past the path's first arc and have to
+    # turn round. Once it faces the look-ahead point within start_turn_rad it aims there
     grid = _open_room()
     goal = (17.5, 6.0, None)
-    fresh = FusionPlanner(grid, goal)
-    cmd = fresh.step((2.5, 6.0, 0.8), (0.0, 0.0), None, t=0.0)
-    assert cmd.decision.reason.startswith("turning on the spot"), cmd.decision.reason
-    rolled = FusionPlanner(grid, goal)
-    rolled.step((2.5, 6.0, 0.0), (0.0, 0.0), None, t=0.0)
-    rolled.step((2.6, 6.0, 0.0), (0.5, 0.0), None, t=0.1)
-    cmd = rolled.step((2.7, 6.0, 0.8), (0.05, 0.0), None, t=0.2)
+    planner = FusionPlanner(grid, goal)
+    cmd = planner.step((2.5, 6.0, 0.8), (0.0, 0.0), None, t=0.0)
     assert cmd.decision.reason.startswith("DWA"), cmd.decision.reason
+    assert cmd.decision.target == pytest.approx(tuple(planner.path[cmd.decision.target_index]))
+    cmd = planner.step((2.6, 6.0, 0.1), (0.2, 0.0), None, t=0.1)
+    assert cmd.decision.target is not None
+    assert cmd.decision.target[0] < 6.0  # the look-ahead point, not the goal 15 m away
+    # and it keeps aiming there when it turns aside again (a person passed)
+    cmd = planner.step((2.7, 6.0, 0.8), (0.2, 0.0), None, t=0.2)
+    assert cmd.decision.target is not None and cmd.decision.target[0] < 6.0
+
+
+def test_planners_given_one_memory_share_what_they_stamped() -> None:
+    # a pallet (slow discs) across the room's middle, seen from the start: the first
+    # planner stamps it; a second one, made later for the same AGV with the same memory,
+    # plans round it although it senses nothing (the pallet is out of its sight)
+    grid = _open_room(30, 12)
+    plan = grid.inflate(FusionConfig().dwa.robot_radius)
+    memory = FusionPlanner.new_memory(plan, FusionConfig())
+    pallet = Obstacles.from_points([[6.0, y] for y in np.arange(1.5, 10.6, 0.5)], radii=0.3)
+    first = FusionPlanner(grid, (12.5, 6.0, None), plan_grid=plan, memory=memory)
+    for k in range(40):
+        first.step((2.5, 6.0, 0.0), (0.0, 0.0), pallet, t=0.1 * k)
+    assert len(memory) > 0 and first.memory is memory
+    second = FusionPlanner(grid, (12.5, 6.0, None), plan_grid=plan, memory=memory)
+    cmd = second.step((2.5, 6.0, 0.0), (0.0, 0.0), None, t=4.1)
+    assert cmd.decision.mode == "no-path"  # the stamped wall of discs closes the room
+    alone = FusionPlanner(grid, (12.5, 6.0, None), plan_grid=plan)
+    assert alone.step((2.5, 6.0, 0.0), (0.0, 0.0), None, t=4.1).decision.mode != "no-path"
+    # a memory made for another plan grid is refused, with a one-line reason
+    with pytest.raises(DwaInputError, match="memory must stamp the planner's own plan grid"):
+        FusionPlanner(grid, (12.5, 6.0, None), memory=memory)

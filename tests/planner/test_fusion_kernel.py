@@ -139,11 +139,13 @@ def test_crossing_speed_gives_way_unless_through_in_time() -> None:
     curve = np.column_stack([np.arange(0.0, 10.01, 0.1), np.zeros(101)])
     along = curve[:, 0].copy()
     no_agility = np.zeros(0)
+    no_fleet = np.zeros(0, dtype=np.bool_)
 
-    def cap(mover_y: float, v: float, vy: float = -0.5) -> float:
+    def cap(mover_y: float, v: float, vy: float = -0.5,
+            fleet: np.ndarray = no_fleet) -> float:
         rows = np.array([[5.0, mover_y, 0.0, vy, 0.3]])
-        return float(crossing_speed(curve, along, 0, 0.0, 0.0, v, rows, no_agility, 0.1,
-                                    0.35, 8.0, 1.0, 0.25, 0.4, 0.1, 2.0))
+        return float(crossing_speed(curve, along, 0, 0.0, 0.0, v, rows, no_agility, fleet,
+                                    0.1, 0.35, 8.0, 1.0, 0.25, 0.4, 0.1, 2.0))
 
     # its sweep begins at the first sample within 0.65 m of x = 5 (x = 4.4): stand 0.25 m
     # short of that
@@ -152,13 +154,16 @@ def test_crossing_speed_gives_way_unless_through_in_time() -> None:
     assert cap(40.0, 2.0) == 2.0                            # it comes in 79 s: go
     assert cap(1.0, 0.5, vy=0.5) == 2.0                     # walking away: go
     assert cap(1.0, 0.5, vy=0.05) == 2.0                    # too slow to be a mover
+    # an AGV of the fleet: the traffic rules settle who goes first, not this cap
+    assert cap(1.0, 0.5, fleet=np.array([True])) == 2.0
+    assert cap(1.0, 0.5, fleet=np.array([False])) == pytest.approx(stand)
     # an agile one (a person) is left to the people cap
     rows = np.array([[5.0, 1.0, 0.0, -0.5, 0.3]])
-    assert crossing_speed(curve, along, 0, 0.0, 0.0, 0.5, rows, np.array([1.3]), 0.1, 0.35,
-                          8.0, 1.0, 0.25, 0.4, 0.1, 2.0) == 2.0
+    assert crossing_speed(curve, along, 0, 0.0, 0.0, 0.5, rows, np.array([1.3]), no_fleet,
+                          0.1, 0.35, 8.0, 1.0, 0.25, 0.4, 0.1, 2.0) == 2.0
     # an AGV already in its sweep is not held there
-    assert crossing_speed(curve, along, 50, 5.0, 0.0, 0.5, rows, no_agility, 0.1, 0.35,
-                          8.0, 1.0, 0.25, 0.4, 0.1, 2.0) == 2.0
+    assert crossing_speed(curve, along, 50, 5.0, 0.0, 0.5, rows, no_agility, no_fleet,
+                          0.1, 0.35, 8.0, 1.0, 0.25, 0.4, 0.1, 2.0) == 2.0
 
 
 def test_threat_and_nearest_gap() -> None:
