@@ -85,16 +85,15 @@ class Escapes:
         return min(self._clearance(x, y), nearest_gap(x, y, standing))
 
     def _in_a_margin(self, x: float, y: float, rows: npt.NDArray[np.float64]) -> bool:
-        """Whether the AGV is inside its safety margin by a wall, or within a margin of its
-        guarded footprint from a standing sensed obstacle. The DWA lets an arc dip a little
-        under a wall's margin (``MARGIN_DIP_FRACTION``), not under a sensed obstacle's: an
-        AGV at rest just outside the guard radius of a pallet's corner, its target on the
-        far side of it, scores standing (the gap it keeps) above every arc that closes in by
-        a hair, and stands."""
+        """Whether the AGV is within a safety margin of its guarded footprint from a wall
+        or from a standing sensed obstacle (asked only where its DWA would have it stand):
+        an AGV at rest a few centimetres outside the guard radius of a pallet's or a rack's
+        corner, its target past it, scores standing (the gap it keeps) above every arc that
+        closes in by a hair, and stands."""
         dwa = self.config.dwa
-        return (self._clearance(x, y) < dwa.guard_radius
-                or nearest_gap(x, y, self._standing(rows)) < dwa.guard_radius
-                + dwa.safety_margin)
+        margin = dwa.guard_radius + dwa.safety_margin
+        return (self._clearance(x, y) < margin
+                or nearest_gap(x, y, self._standing(rows)) < margin)
 
     def _begin_escape(self, x: float, y: float, target: tuple[float, float],
                       rows: npt.NDArray[np.float64], t: float,
