@@ -296,9 +296,10 @@ def _start_fleet(args: argparse.Namespace, site: str, endpoint: str,
                      secure=args.secure,
                      via={"dispatcher": dispatcher_endpoint} if dispatcher_endpoint else {})
     print(f"[up] router on {endpoint}; logs in {launcher.log_dir}", file=err)
+    router = wiring.router()  # writes every process's file: only then are they announced
     if args.secure:
         print(f"[up] secure: each process's user and password in {wiring.folder}", file=err)
-    launcher.start("router", ["router", *wiring.router()], ready=r"ready: zenoh router",
+    launcher.start("router", ["router", *router], ready=r"ready: zenoh router",
                    ready_timeout_s=_READY_S)
     fleet = ["--agvs", str(args.agvs), *(["--no-coordination"] if args.no_coordination
                                           else [])]
