@@ -151,6 +151,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         parser = build_parser(command)
         args = parser.parse_args(args_list)
+        args.argv = args_list   # the words as typed: a benchmark's record repeats them
     except _UsageError as exc:
         print(f"{exc.prog}: {exc} (see {exc.prog} --help)", file=sys.stderr)
         return 1

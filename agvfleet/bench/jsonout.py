@@ -21,12 +21,13 @@ import math
 import os
 import platform
 import shlex
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 from agvfleet.bench import load
 
-__all__ = ["add_json_argument", "command_line", "machine", "write_json"]
+__all__ = ["add_json_argument", "command_line", "machine", "typed_command", "write_json"]
 
 _SKIP = {"help", "json"}
 
@@ -83,8 +84,37 @@ def _render(action: argparse.Action, value: Any) -> list[str]:
     return words if not action.option_strings else [action.option_strings[0], *words]
 
 
+def typed_command(argv: Sequence[str], without: str = "--json",
+                  flags: Sequence[str] = ()) -> str:
+    """``agvfleet`` and the words of ``argv`` as they were typed, less the option
+    ``without`` and its value (``--json FILE`` or ``--json=FILE``) and the ``flags``."""
+    words = ["agvfleet"]
+    skip_value = False
+    for word in argv:
+        if skip_value:
+            skip_value = False
+        elif word == without:
+            skip_value = True
+        elif not word.startswith(without + "=") and word not in flags:
+            words.append(word)
+    return " ".join(shlex.quote(w) for w in words)
+
+
+def _default(action: argparse.Action) -> Any:
+    """The option's default as the parsed value (argparse converts a string default with
+    the option's type)."""
+    if isinstance(action.default, str) and callable(action.type):
+        return action.type(action.default)
+    return action.default
+
+
 def command_line(name: str, args: argparse.Namespace) -> str:
-    """``agvfleet bench NAME`` with every option of ``args`` that differs from its default."""
+    """The command line that reproduces the run: the words typed (``args.argv``, set by
+    :func:`agvfleet.cli.main`) where there are any, else ``agvfleet bench NAME`` with every
+    option of ``args`` that differs from its default."""
+    argv = getattr(args, "argv", None)
+    if argv:
+        return typed_command(argv)
     parser = argparse.ArgumentParser(add_help=False)
     load(name).add_arguments(parser)
     words = ["agvfleet", "bench", name]
@@ -92,7 +122,7 @@ def command_line(name: str, args: argparse.Namespace) -> str:
         if action.dest in _SKIP or not hasattr(args, action.dest):
             continue
         value = getattr(args, action.dest)
-        if value == action.default:
+        if value == _default(action):
             continue
         words.extend(_render(action, value))
     return " ".join(shlex.quote(w) for w in words)
@@ -110,11 +140,12 @@ def _clean(value: Any) -> Any:
 
 
 def write_json(path: Path, name: str, args: argparse.Namespace,
-               figures: dict[str, Any]) -> dict[str, Any]:
-    """Write ``figures`` with the benchmark's name, command line and machine to ``path``;
-    returns the object written."""
-    record: dict[str, Any] = _clean({"benchmark": name, "command": command_line(name, args),
-                                     "machine": machine(), **figures})
+               figures: dict[str, Any], command: str | None = None) -> dict[str, Any]:
+    """Write ``figures`` with the benchmark's name, command line (``command``, else
+    :func:`command_line`'s) and machine to ``path``; returns the object written."""
+    record: dict[str, Any] = _clean({
+        "benchmark": name, "command": command if command is not None else
+        command_line(name, args), "machine": machine(), **figures})
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(record, indent=2, allow_nan=False) + "\n", encoding="utf-8")
     return record

@@ -49,5 +49,6 @@ def run(args: argparse.Namespace) -> int:
         if exc.code in (0, None):
             return 0
         raise UserError(f"bad options for benchmark {bench.name!r} (see --help)") from None
+    options.argv = getattr(args, "argv", None)
     status: int = module.run(options, sys.stdout)
     return status

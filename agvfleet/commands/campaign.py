@@ -34,6 +34,7 @@ from concurrent.futures import FIRST_COMPLETED, Future, wait
 from pathlib import Path
 from typing import TextIO
 
+from agvfleet.bench.jsonout import typed_command, write_json
 from agvfleet.cli import INTERRUPTED, UserError
 from agvfleet.commands.durations import duration_arg, format_duration
 from agvfleet.commands.options import (
@@ -92,6 +93,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                         "carried: backlog or lead time p95 over the site's bounds)")
     p.add_argument("--json", action="store_true",
                    help="print every shift's record as one JSON list after the table")
+    p.add_argument("--record", type=Path, default=None, metavar="FILE",
+                   help="also write the table and verdicts to FILE as one JSON object, a "
+                        "record for docs/benchmarks (python -m agvfleet.devtools.benchmarks_md)")
     p.set_defaults(func=run)
 
 
@@ -169,6 +173,11 @@ def run(args: argparse.Namespace) -> int:
     _print_scenes(finished, sys.stdout)
     if args.json:
         print(json.dumps(finished, sort_keys=True))
+    if args.record is not None:
+        write_json(args.record, "campaign", args, _record_figures(site.name, args, summaries,
+                                                                  finished),
+                   command=typed_command(getattr(args, "argv", None) or ["campaign"],
+                                         without="--record", flags=("--json",)))
     if stopped.is_set():
         return INTERRUPTED
     missed = [n for n, s in summaries.items() if not s.meets_bar]
@@ -241,6 +250,34 @@ def _print_table(site: str, args: argparse.Namespace, summaries: Mapping[int, Si
               f"{s.jobs_per_hour:>6.1f} {_figure(s.lead_time_s, 0):>6} "
               f"{_figure(s.lead_time_p95_s, 0):>6} {s.utilisation:>5.2f}  "
               f"{'met' if s.meets_bar else 'MISSED'}", file=out)
+
+
+def _record_figures(site: str, args: argparse.Namespace,
+                    summaries: Mapping[int, SizeSummary],
+                    records: list[ShiftRecord]) -> dict[str, object]:
+    """What ``--record`` writes besides the command and machine: the run's settings and,
+    per fleet size, the table's figures, its verdict and the mean wall time of a shift
+    (s)."""
+    walls: dict[object, list[float]] = {}
+    for record in records:
+        kpis = record["kpis"]
+        wall = kpis["wall_seconds"]
+        seconds = float(wall) if isinstance(wall, int | float) else math.nan
+        walls.setdefault(kpis["agvs"], []).append(seconds)
+    sizes = []
+    for n, s in summaries.items():
+        sizes.append({
+            "agvs": n, "seeds": list(s.seeds), "released": s.released,
+            "completed": s.completed, "backlog": s.backlog, "accounted": s.accounted,
+            "collisions": s.collisions, "stuck": s.stuck,
+            "deadlocks_resolved": s.deadlocks_resolved, "jobs_per_hour": s.jobs_per_hour,
+            "lead_time_s": s.lead_time_s, "lead_time_p95_s": s.lead_time_p95_s,
+            "utilisation": s.utilisation, "meets_bar": s.meets_bar,
+            "wall_s_per_shift": sum(walls[n]) / len(walls[n])})
+    return {"site": site, "hours": args.duration / 3600.0,
+            "coordination": not args.no_coordination,
+            "demand_scale": args.demand_scale if args.demand_scale is not None else 1.0,
+            "workers": args.workers if args.cluster is None else None, "sizes": sizes}
 
 
 def _figure(value: float, digits: int) -> str:

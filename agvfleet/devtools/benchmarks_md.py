@@ -5,8 +5,9 @@ machine described once.
     python -m agvfleet.devtools.benchmarks_md docs/benchmarks --out docs/benchmarks.md
 
 Every ``*.json`` file of the folder is one benchmark's run (see
-:mod:`agvfleet.bench.jsonout`); they are shown in the order ``agvfleet bench --help``
-lists the benchmarks. The document says nothing the files do not hold.
+:mod:`agvfleet.bench.jsonout`) or a campaign's (``agvfleet campaign --record FILE``); they
+are shown in the order ``agvfleet bench --help`` lists the benchmarks, the campaign after
+``fleet``. The document says nothing the files do not hold.
 """
 
 from __future__ import annotations
@@ -32,7 +33,9 @@ _MACHINE_FIELDS = (("cpu", "CPU"), ("cores", "cores"), ("system", "system"),
 def load_records(folder: Path) -> list[Record]:
     """Every benchmark record of ``folder``, in registry order; ValueError names a file that
     is not one."""
-    order = {b.name: i for i, b in enumerate(BENCHMARKS)}
+    names = [b.name for b in BENCHMARKS]
+    names.insert(names.index("fleet") + 1, "campaign")
+    order = {name: i for i, name in enumerate(names)}
     records = []
     for path in sorted(folder.glob("*.json")):
         try:
@@ -42,7 +45,8 @@ def load_records(folder: Path) -> list[Record]:
         if not isinstance(record, dict) or not all(k in record for k in
                                                    ("benchmark", "command", "machine")):
             raise ValueError(f"{path}: not a benchmark record (needs benchmark, command and "
-                             f"machine; written by 'agvfleet bench NAME --json FILE')")
+                             f"machine; written by 'agvfleet bench NAME --json FILE' or "
+                             f"'agvfleet campaign --record FILE')")
         if record["benchmark"] not in order:
             raise ValueError(f"{path}: unknown benchmark {record['benchmark']!r}")
         records.append(record)
@@ -233,9 +237,43 @@ def _observers(r: Record) -> list[str]:
             f"{_met(r['goals']['wall'])}.", ""]
 
 
+def _seed_text(seeds: Sequence[int]) -> str:
+    """``1-5`` for a run of seeds, else ``1, 4, 7``."""
+    if len(seeds) > 2 and list(seeds) == list(range(seeds[0], seeds[-1] + 1)):
+        return f"{seeds[0]}-{seeds[-1]}"
+    return ", ".join(str(x) for x in seeds)
+
+
+def _campaign(r: Record) -> list[str]:
+    rows, walls = [], []
+    for c in r["sizes"]:
+        rows.append([str(c["agvs"]), str(len(c["seeds"])), str(c["released"]),
+                     str(c["completed"]), _num(c["jobs_per_hour"], 1),
+                     _num(c["lead_time_s"], 0), _num(c["lead_time_p95_s"], 0),
+                     str(c["collisions"]), str(c["stuck"]), str(c["deadlocks_resolved"]),
+                     "met" if c["meets_bar"] else "missed"])
+        walls.append(f"{c['wall_s_per_shift'] / 60:.0f} min per shift of {c['agvs']} AGVs")
+    seeds = sorted({x for c in r["sizes"] for x in c["seeds"]})
+    at_once = (f", {r['workers']} shifts at once" if r.get("workers") else "")
+    return [f"`{r['site']}`, {r['hours']:g} h per shift, seeds {_seed_text(seeds)}, "
+            f"coordination {'on' if r['coordination'] else 'off'}, demand "
+            f"x{r['demand_scale']:g}.", "",
+            *_table(["AGVs", "shifts", "released", "done", "jobs/h", "lead s", "p95 lead s",
+                     "collisions", "stuck", "deadlocks resolved", "bar"], rows), "",
+            f"Lead s: the mean of the shifts' mean lead times; p95 lead s: the worst "
+            f"shift's. Bar: no collision, no stuck AGV, every job accounted for, backlog and "
+            f"lead time p95 within the site's bounds, on every shift. Wall time: "
+            f"{', '.join(walls)}{at_once}.", ""]
+
+
 _RENDER: dict[str, Callable[[Record], list[str]]] = {
     "planner": _planner, "dwa": _dwa, "transport": _transport, "api": _api, "sim": _sim,
-    "fleet": _fleet, "observers": _observers}
+    "fleet": _fleet, "campaign": _campaign, "observers": _observers}
+
+#: What each record that is not an ``agvfleet bench`` benchmark measures.
+_OTHER_DESCRIPTIONS = {
+    "campaign": "a site's production plan over whole shifts, per fleet size "
+                "(`agvfleet campaign`)"}
 
 
 def render(records: Sequence[Record], note: str = "") -> str:
@@ -262,7 +300,7 @@ def render(records: Sequence[Record], note: str = "") -> str:
         lines.append("")
     if note:
         lines += [note, ""]
-    descriptions = {b.name: b.description for b in BENCHMARKS}
+    descriptions = {b.name: b.description for b in BENCHMARKS} | _OTHER_DESCRIPTIONS
     for r in records:
         name = r["benchmark"]
         lines += [f"## {name}", "", descriptions[name][0].upper() + descriptions[name][1:] + ".",

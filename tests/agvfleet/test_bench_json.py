@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 from pathlib import Path
 
 import pytest
 
+from agvfleet.bench import load
+from agvfleet.bench.jsonout import command_line, typed_command
 from agvfleet.cli import main
 from agvfleet.devtools import benchmarks_md
 from agvfleet.devtools.benchmarks_md import load_records, render
@@ -33,6 +36,20 @@ def test_bench_dwa_writes_what_it_prints(capsys: pytest.CaptureFixture[str],
         assert f"{case['compiled_us']:.1f}" in out   # the printed figure
     assert isinstance(rec["goals"]["speedup_met"], bool)
     assert isinstance(rec["goals"]["step_met"], bool)
+
+
+def test_a_record_repeats_the_command_as_typed_or_only_the_options_changed() -> None:
+    assert typed_command(["bench", "observers", "--duration", "15m", "--json=o.json"]) == \
+        "agvfleet bench observers --duration 15m"
+    assert typed_command(["campaign", "--record", "c.json", "--json", "--out", "my dir/"],
+                         without="--record", flags=("--json",)) == \
+        "agvfleet campaign --out 'my dir/'"
+    # without the words typed: a string default counts as the value it parses to
+    parser = argparse.ArgumentParser()
+    load("observers").add_arguments(parser)
+    assert command_line("observers", parser.parse_args([])) == "agvfleet bench observers"
+    assert command_line("observers", parser.parse_args(["--duration", "10m"])) == \
+        "agvfleet bench observers --duration 600"
 
 
 def _write(folder: Path, name: str, record: dict[str, object]) -> None:

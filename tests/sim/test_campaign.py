@@ -9,6 +9,7 @@ import pytest
 import yaml
 
 from agvfleet.cli import main
+from agvfleet.devtools.benchmarks_md import load_records, render
 from fleet.site import SITES_DIR, SiteError, load_site, site_from_data
 from sim.campaign import (
     Bar,
@@ -196,6 +197,30 @@ def test_a_campaign_keeps_each_shift_and_run_again_runs_only_what_it_lacks(
     assert "MISSED" in missed and "agv01 made no progress for 121 s" in missed
     assert "stuck 1 (none allowed) MISSED" in missed
     assert "[1.0, 2.0, 0.0]" in missed
+
+
+def test_a_campaign_record_holds_the_table_and_renders_in_the_benchmarks_page(
+        capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    record_path = tmp_path / "docs" / "campaign.json"
+    status, table, err = _campaign(capsys, tmp_path / "shifts", "--json", "--record",
+                                   str(record_path))
+    assert status == 0, err
+    record = json.loads(record_path.read_text(encoding="utf-8"))
+    # the command as typed, less the record's own file and the --json flag
+    assert record["command"] == ("agvfleet campaign --sizes 2 --seeds 1-2 --duration 36s "
+                                 f"--workers 1 --out {tmp_path / 'shifts'}")
+    assert record["benchmark"] == "campaign" and record["site"] == "printing-factory"
+    assert record["hours"] == pytest.approx(0.01) and record["workers"] == 1
+    (size,) = record["sizes"]
+    assert size["agvs"] == 2 and size["seeds"] == [1, 2] and size["meets_bar"] is False
+    row = next(line for line in table.splitlines() if line.startswith("   2 "))
+    assert row.split()[2:4] == [str(size["released"]), str(size["completed"])]
+    assert size["wall_s_per_shift"] > 0
+    page = render(load_records(record_path.parent))
+    assert "## campaign" in page and record["command"] in page
+    assert (f"| 2 | 2 | {size['released']} | {size['completed']} | "
+            f"{size['jobs_per_hour']:.1f} |") in page
+    assert "seeds 1, 2, coordination on, demand x1" in page
 
 
 def test_a_shift_of_another_campaign_in_the_folder_is_neither_taken_nor_overwritten(
