@@ -73,14 +73,15 @@ class ObstacleMemory:
     Args:
         plan_grid: the known map inflated by the planning footprint (what A* searches).
         footprint_m: how much a stamp grows (m): the footprint radius.
-        forget_after_s: a stamp not seen for this long is forgotten (s).
+        forget_after_s: a stamp not seen for this long is forgotten (s); the default is
+            the fusion planner's (``FusionConfig.forget_after_s``).
         match_m: a slow obstacle within this of a stamp refreshes it (m).
         clear_range_m: a stamp this close to the AGV with nothing slow seen there is
             forgotten at once (m); 0 switches that off.
     """
 
     def __init__(self, plan_grid: GridMap, *, footprint_m: float,
-                 forget_after_s: float = 20.0, match_m: float = 0.5,
+                 forget_after_s: float = 60.0, match_m: float = 0.5,
                  clear_range_m: float = 2.5) -> None:
         for name, value in (("footprint_m", footprint_m), ("forget_after_s", forget_after_s),
                             ("match_m", match_m), ("clear_range_m", clear_range_m)):

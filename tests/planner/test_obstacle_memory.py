@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from planner.dwa import DwaInputError
+from planner.fusion import FusionConfig
 from planner.grid import GridMap
 from planner.obstacle_memory import ObstacleMemory
 
@@ -90,3 +91,10 @@ def test_the_same_obstacle_is_stamped_once() -> None:
 def test_bad_settings_are_named_errors(kwargs: dict[str, float]) -> None:
     with pytest.raises(DwaInputError, match=r"ObstacleMemory: .* must be a finite number"):
         ObstacleMemory(_room(), **kwargs)
+
+
+def test_a_memory_made_alone_forgets_as_the_fusion_planner_does() -> None:
+    memory = ObstacleMemory(_room(), footprint_m=0.5)
+    cfg = FusionConfig()
+    assert memory.forget_after_s == cfg.forget_after_s
+    assert memory.clear_range_m == cfg.forget_near_m
