@@ -348,13 +348,13 @@ class FusionPlanner(Watchdog, Escapes):
         if verdict == "failed":
             return self._brake(here, vel, "failed", self._failed_reason, events)
 
-        tx, ty = float(path[self._index, 0]), float(path[self._index, 1])
         # the DWA's heading term aims at the path node, at its reach, against the next
         # node; or at a point ahead on the smoothed path, against the curve beyond it
         carrot, profile, on_curve = self._carrot(x, y, v)
         # (the look-ahead may have moved the current key point on)
         final = self._index >= len(path) - 1
-        tx, ty = float(path[self._index, 0]), float(path[self._index, 1])
+        node = (float(path[self._index, 0]), float(path[self._index, 1]))
+        tx, ty = node
         reach = cfg.goal_tolerance_m if final else cfg.node_reach_m
         nxt = None if final else (float(path[self._index + 1, 0]),
                                   float(path[self._index + 1, 1]))
@@ -380,10 +380,9 @@ class FusionPlanner(Watchdog, Escapes):
         # the turn onto the target is capped towards the path node, not the look-ahead
         # point: that lies 1 to 3 m ahead, and from beside the path (a disc passed) the
         # arc onto it is tight enough to hold the AGV at a crawl until it is back on it
-        turn_to = target if escape is not None else (float(path[self._index, 0]),
-                                                     float(path[self._index, 1]))
+        turn_to = target if escape is not None else node
         cap = self._people_cap(x, y, th, obs, rows,
-                               self._speed_cap(here, turn_to, profile, remaining, turn=True))
+                               self._speed_cap(here, turn_to, profile, remaining))
         if len(rows) and on_curve >= 0:
             cap = self._crossing_cap(on_curve, x, y, v, obs, rows, cap)
         if final and d_goal <= cfg.approach_radius_m and self._clear_around(x, y, rows):
@@ -831,15 +830,13 @@ class FusionPlanner(Watchdog, Escapes):
 
     # ------------------------------------------------------------ speed caps
     def _speed_cap(self, pose: tuple[float, float, float], target: tuple[float, float],
-                   profile: float, remaining: float, *, turn: bool) -> float:
+                   profile: float, remaining: float) -> float:
         """The speed caps the paper does not have (see the module docstring, step 2):
-        the smoothed path's speed profile, braking to the goal and, if ``turn``, turning
-        onto the target (a point ahead on the smoothed path needs no such cap: it lies
-        ahead in proportion to the speed)."""
+        the smoothed path's speed profile, braking to the goal and turning onto
+        ``target``."""
         cfg = self.config
         dwa = cfg.dwa
-        return float(curve_speed(profile, turn, target[0], target[1], pose[0], pose[1],
-                                 pose[2],
+        return float(curve_speed(profile, target[0], target[1], pose[0], pose[1], pose[2],
                                  remaining, cfg.goal_tolerance_m, cfg.creep_speed_mps,
                                  dwa.max_accel, dwa.max_yaw_rate, self._top_speed))
 

@@ -410,18 +410,16 @@ def curve_point_from(curve: FloatArray, start: int, x: float, y: float,
 
 
 @numba.njit(cache=True, error_model="numpy")
-def curve_speed(profile_mps: float, turn: bool, tx: float, ty: float, x: float, y: float,
+def curve_speed(profile_mps: float, tx: float, ty: float, x: float, y: float,
                 th: float, remaining: float, goal_tolerance: float, creep: float,
                 accel: float, yaw_rate: float, top: float) -> float:
     """The fusion planner's speed cap (m/s, at most ``top``) on its smoothed path: the
     path's speed profile where the AGV is (``profile_mps``, see :func:`speed_profile`),
-    braking to stop within half the goal tolerance, and, if ``turn``, slow enough to turn
-    onto the target (tx, ty) (the arc through it tangent to the heading; a target behind
-    gets the creep speed); never below ``creep``."""
+    braking to stop within half the goal tolerance, and slow enough to turn onto the
+    target (tx, ty) (the arc through it tangent to the heading; a target behind gets the
+    creep speed); never below ``creep``."""
     cap = max(math.sqrt(2.0 * accel * max(remaining - 0.5 * goal_tolerance, 0.0)), creep)
     cap = min(cap, max(profile_mps, creep))
-    if not turn:
-        return min(cap, top)
     d = math.hypot(tx - x, ty - y)
     bearing = abs(wrap_angle_jit(math.atan2(ty - y, tx - x) - th))
     if bearing > 1e-3:
