@@ -488,8 +488,8 @@ def test_an_agv_at_its_margin_from_a_person_at_rest_it_passes_abeam_drives_on(
 
 def test_an_obstacle_planned_round_once_is_not_planned_round_again() -> None:
     # The paper's reconstruction (map R) with its three unknown discs on the path: the DWA
-    # passes a disc the path was planned round. Planning again round it finds the same way
-    # (it used to, once more for the second disc, each time braking for the new path).
+    # passes a disc the path was planned round; planning again round it would find the
+    # same way and brake for the new path.
     from sim.paper.experiments import RADIUS as PAPER_RADIUS
     from sim.paper.experiments import layouts, paper_scenario
 

@@ -42,10 +42,10 @@ def test_eight_agvs_for_an_hour_touch_nothing_and_do_their_jobs(seed: int) -> No
 
 
 def test_ten_agvs_on_the_busy_warehouse_never_stand_stuck_by_a_rack() -> None:
-    # at twice the warehouse's demand one AGV (w03) came round a corner's arc to rest 3 cm
-    # outside its guard radius from a rack, facing the aisle it had to enter: every forward
-    # arc closed in on the rack, its DWA chose to stand, and it stood for 120 s. Inside a
-    # wall's safety margin with the DWA standing, the AGV now backs out first
+    # at twice the warehouse's demand AGVs come round corners' arcs to rest a few
+    # centimetres outside their guard radius from a rack, facing the aisle they enter,
+    # where every forward arc closes in on the rack: an AGV whose DWA would stand inside a
+    # wall's safety margin backs out first, and none stands stuck
     site = load_site("warehouse").with_demand_scale(2.0)
     k = FleetRunner(site, RunConfig(agvs=10, hours=300.0 / 3600.0, seed=1)).run().kpis
     _assert_safe_and_accounted(k)
