@@ -303,8 +303,10 @@ def _speeds(rows: list[RunRow], colors: tuple[str, ...]) -> SeriesPanel:
                        {r.name: c for r, c in zip(rows, colors, strict=False)})
 
 
-def _by_trial(rows: list[TrialRow], size: int, ctl: str) -> dict[int, TrialRow]:
-    return {r.trial: r for r in rows if r.size == size and r.controller == ctl}
+def _by_trial(rows: list[TrialRow], size: int, ctl: str, *, dressed: bool = True
+              ) -> dict[int, TrialRow]:
+    return {r.trial: r for r in rows
+            if r.size == size and r.controller == ctl and r.dressed == dressed}
 
 
 def _both_succeeded(a: dict[int, TrialRow], b: dict[int, TrialRow]) -> list[int]:
@@ -322,6 +324,79 @@ def _met(rows: Iterable[TrialRow]) -> tuple[int, int]:
     return discs, movers
 
 
+@dataclass(frozen=True)
+class ClearPairs:
+    """The paired maps (fusion and improved DWA both succeeded) that both also drove
+    without the unknown discs and movers, with each one's four drives: medians of length
+    (m) and time (s) with them (``*_with``) and without, and the median per-map cost
+    (with minus without) of dealing with them."""
+
+    maps: int
+    fusion_with: tuple[float, float]
+    fusion_without: tuple[float, float]
+    dwa_with: tuple[float, float]
+    dwa_without: tuple[float, float]
+    fusion_cost: tuple[float, float]
+    dwa_cost: tuple[float, float]
+
+
+def clear_pairs(study: list[TrialRow], size: int) -> ClearPairs | None:
+    """:class:`ClearPairs` of one map size, None where no map has all four drives."""
+    fus = _by_trial(study, size, "fusion")
+    dwa = _by_trial(study, size, "improved DWA")
+    fus0 = _by_trial(study, size, "fusion", dressed=False)
+    dwa0 = _by_trial(study, size, "improved DWA", dressed=False)
+    maps = [t for t in _both_succeeded(fus, dwa)
+            if t in fus0 and fus0[t].success and t in dwa0 and dwa0[t].success]
+    if not maps:
+        return None
+
+    def med(rows: dict[int, TrialRow]) -> tuple[float, float]:
+        return (_median([rows[t].length_m for t in maps]),
+                _median([rows[t].time_s for t in maps]))
+
+    def cost(dressed: dict[int, TrialRow], clear: dict[int, TrialRow]) -> tuple[float, float]:
+        return (_median([dressed[t].length_m - clear[t].length_m for t in maps]),
+                _median([dressed[t].time_s - clear[t].time_s for t in maps]))
+
+    return ClearPairs(len(maps), med(fus), med(fus0), med(dwa), med(dwa0),
+                      cost(fus, fus0), cost(dwa, dwa0))
+
+
+def _clear_table(study: list[TrialRow]) -> Table | None:
+    body = []
+    for size in sorted({r.size for r in study}):
+        c = clear_pairs(study, size)
+        if c is None:
+            continue
+        body.append((f"{size} x {size}", str(c.maps),
+                     _f(c.fusion_without[0]), _f(c.dwa_without[0]),
+                     pct(c.fusion_without[0], c.dwa_without[0]),
+                     _f(c.fusion_without[1], 1), _f(c.dwa_without[1], 1),
+                     pct(c.fusion_without[1], c.dwa_without[1]),
+                     _f(c.fusion_with[1], 1), _f(c.dwa_with[1], 1),
+                     f"{c.fusion_cost[0]:+.2f} m, {c.fusion_cost[1]:+.1f} s",
+                     f"{c.dwa_cost[0]:+.2f} m, {c.dwa_cost[1]:+.1f} s"))
+    if not body:
+        return None
+    return Table("Random maps, paired, driven again without the unknown discs and movers",
+                 ("maps", "paired maps both also succeeded on, without them",
+                  "fusion length (m), median, without", "improved DWA length (m), median, "
+                  "without", "fusion vs improved DWA (median length, without)",
+                  "fusion time (s), median, without", "improved DWA time (s), median, "
+                  "without", "fusion vs improved DWA (median time, without)",
+                  "fusion time (s), median, with them", "improved DWA time (s), median, "
+                  "with them", "what they cost the fusion (median per map)",
+                  "what they cost improved DWA (median per map)"),
+                 tuple(body),
+                 "The maps of the paired table for the fusion and improved DWA, each "
+                 "driven again by both on the same map with the same start and goal but "
+                 "no unknown disc and no mover. Cost: the drive with them less the drive "
+                 "without, per map, then the median. The discs and movers are placed on "
+                 "and across the fusion's global path, so this separates what the global "
+                 "path and the driving take from what the unknown obstacles take.")
+
+
 def _median(xs: Sequence[float]) -> float:
     return statistics.median(xs) if xs else math.nan
 
@@ -330,7 +405,10 @@ def _mean(xs: Sequence[float]) -> float:
     return statistics.fmean(xs) if xs else math.nan
 
 
-def _study_tables(rows: list[TrialRow]) -> tuple[Table, Table, BarPanel, list[ScatterPanel]]:
+def study_tables(rows: list[TrialRow]) -> tuple[Table, Table, BarPanel, list[ScatterPanel]]:
+    """The random study's tables (each controller's rates; the fusion paired with each
+    DWA), its rate bars and its paired scatter plots, from the rows driven with the
+    unknown discs and movers (``dressed``) only."""
     body = []
     bars: dict[str, dict[str, float]] = {}
     errs: dict[str, dict[str, tuple[float, float]]] = {}
@@ -458,14 +536,15 @@ def run_all(out_dir: Path, *, maps_per_size: int = 60, seed: int = 1,
     say("Table 3: improved A* alone, improved DWA alone, fusion")
     t3 = {m: table3(maps[m]) for m in driven}
     say(f"random maps: {maps_per_size} per size")
-    study = random_study(maps_per_size, seed=seed, progress=say)
+    study = random_study(maps_per_size, seed=seed, clear_pairs=True, progress=say)
 
     fig6 = _fig6(out_dir, plans, maps)
     fig7 = [_dwa_figure(out_dir, "fig7_dwa.png", maps["R"], dwa_rows["R"]),
             _dwa_figure(out_dir, "fig7_dwa_map_a.png", maps["A"], dwa_rows["A"])]
     fig9 = [_fusion_figure(out_dir, "fig9_fusion.png", maps["R"], t3["R"]),
             _fusion_figure(out_dir, "fig9_fusion_map_a.png", maps["A"], t3["A"])]
-    table, paired, bars, scatters = _study_tables(study)
+    table, paired, bars, scatters = study_tables(study)
+    clear = _clear_table(study)
     render_figure(out_dir / "random_study.png", [bars], panel_size=5.0)
     render_figure(out_dir / "random_paired.png", scatters, panel_size=4.6,
                   title="Random maps where both succeeded: the fusion against DWA alone")
@@ -557,7 +636,8 @@ def run_all(out_dir: Path, *, maps_per_size: int = 60, seed: int = 1,
                 "50 x 50, on and across the improved A* path (radius 0.3 to 0.5 m, movers "
                 f"0.3 to 0.8 m/s). Seed {seed}; each map from its own child stream; the "
                 "three controllers drive the same maps.",
-                tables=(table, paired), figures=("random_study.png", "random_paired.png")),
+                tables=(table, paired) if clear is None else (table, paired, clear),
+                figures=("random_study.png", "random_paired.png")),
         Section("Where we differ from the paper",
                 _differences(plans, dwa_rows, t3, study, maps)),
     ]
@@ -586,6 +666,19 @@ def _met_reason(maps: int, fusion: tuple[int, int], dwa: tuple[int, int]) -> str
             "maps where its way misses most of them (the maps paired here). Each one met "
             "costs the fusion a swerve or a way round, slowing for the turn at 0.7 rad/s "
             "and accelerating again at 0.4 m/s^2.")
+
+
+def _without_reason(c: ClearPairs | None, k: int) -> str:
+    """The same paired maps driven without the discs and movers, for length (``k`` 0, m)
+    or time (1, s): where the fusion's loss comes from, measured."""
+    if c is None:
+        return ""
+    unit, nd = (" m", 2) if k == 0 else (" s", 1)
+    return (f" Driven again without the unknown discs and movers, on {c.maps} of these maps: "
+            f"the fusion {c.fusion_without[k]:.{nd}f}{unit} against improved DWA's "
+            f"{c.dwa_without[k]:.{nd}f}{unit} ({pct(c.fusion_without[k], c.dwa_without[k])}); "
+            f"dealing with them cost the fusion a median {c.fusion_cost[k]:+.{nd}f}{unit} a "
+            f"map and DWA alone {c.dwa_cost[k]:+.{nd}f}{unit}.")
 
 
 def _differences(plans: list[PlanRow], dwa_rows: dict[str, list[RunRow]],
@@ -678,7 +771,7 @@ def _differences(plans: list[PlanRow], dwa_rows: dict[str, list[RunRow]],
         "distance allows.")
     for size in sorted({r.size for r in study}):
         rate = {c: statistics.fmean(r.success for r in study if r.size == size
-                                    and r.controller == c)
+                                    and r.controller == c and r.dressed)
                 for c in RANDOM_CONTROLLERS if any(r.controller == c for r in study)}
         out.append(f"- **Random {size} x {size} maps:** success "
                    + ", ".join(f"{v:.0%} for {c}" for c, v in rate.items()) + ".")
@@ -687,12 +780,13 @@ def _differences(plans: list[PlanRow], dwa_rows: dict[str, list[RunRow]],
         paired = _both_succeeded(by_f, by_d)
         f_med = _median([by_f[i].time_s for i in paired])
         d_med = _median([by_d[i].time_s for i in paired])
+        without = clear_pairs(study, size)
         if paired and f_med > d_med:
             out.append(
                 f"  Paired median time: the fusion {f_med:.1f} s against improved DWA's "
                 f"{d_med:.1f} s, against the paper. " + _met_reason(
                     len(paired), _met(by_f[i] for i in paired),
-                    _met(by_d[i] for i in paired)))
+                    _met(by_d[i] for i in paired)) + _without_reason(without, 1))
         f_len = _median([by_f[i].length_m for i in paired])
         d_len = _median([by_d[i].length_m for i in paired])
         if paired and f_len > d_len:
@@ -700,8 +794,9 @@ def _differences(plans: list[PlanRow], dwa_rows: dict[str, list[RunRow]],
                 f"  Paired median length: the fusion {f_len:.2f} m against improved DWA's "
                 f"{d_len:.2f} m, against the paper: the fusion keeps to its global path and "
                 "plans its way round each disc that blocks it, back onto the path beyond; "
-                "DWA alone, swerving, takes the short way past it and on towards the goal.")
-    fus_rows = [r for r in study if r.controller == "fusion"]
+                "DWA alone, swerving, takes the short way past it and on towards the goal."
+                + _without_reason(without, 0))
+    fus_rows = [r for r in study if r.controller == "fusion" and r.dressed]
     kinds = [k for r in fus_rows for k in r.contacts]
     rest = sum(v <= 0.1 for r in fus_rows for v in r.contact_speeds)
     out.append(

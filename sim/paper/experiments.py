@@ -24,7 +24,7 @@ import math
 import statistics
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import numpy.typing as npt
@@ -136,7 +136,8 @@ class RunRow:
 
 @dataclass(frozen=True)
 class TrialRow:
-    """One random-map trial of one controller."""
+    """One random-map trial of one controller; ``dressed`` False: the same map driven
+    again without its unknown discs and movers (see :func:`random_study`)."""
 
     size: int
     trial: int
@@ -150,6 +151,7 @@ class TrialRow:
     contact_speeds: tuple[float, ...] = ()
     discs_met: int = 0
     movers_met: int = 0
+    dressed: bool = True
 
     @property
     def success(self) -> bool:
@@ -347,14 +349,18 @@ def obstacles_met(scn: Scenario, ep: Episode, *, within_m: float = MET_WITHIN_M
 
 
 def random_study(maps_per_size: int, *, sizes: tuple[int, ...] = (20, 50), seed: int = 1,
+                 clear_pairs: bool = False,
                  progress: Callable[[str], None] | None = None) -> list[TrialRow]:
     """The fusion planner against improved and classic DWA on ``maps_per_size`` random maps
     of each size (the controllers of :data:`RANDOM_CONTROLLERS`, on the same maps).
 
     Map ``i`` of size ``n`` comes from its own child stream of ``seed``, so adding maps
-    never changes the earlier ones. Time limits: 6 s per metre of map side.
+    never changes the earlier ones. Time limits: 6 s per metre of map side. With
+    ``clear_pairs``, a map on which the fusion and improved DWA both succeeded is driven
+    again by those two without its unknown discs and movers (rows with ``dressed``
+    False): what dealing with them cost each, measured on the same map.
     """
-    rows = []
+    rows: list[TrialRow] = []
     root = np.random.SeedSequence(seed)
     for size, seq in zip(sizes, root.spawn(len(sizes)), strict=True):
         for trial, child in enumerate(seq.spawn(maps_per_size)):
@@ -371,13 +377,28 @@ def random_study(maps_per_size: int, *, sizes: tuple[int, ...] = (20, 50), seed:
                 FusionController(scn.grid, scn.goal),
                 DwaController(scn.grid, scn.goal, config=DwaConfig()),
                 DwaController(scn.grid, scn.goal, config=DwaConfig(mode="classic")))
+            done: dict[str, TrialRow] = {}
             for name, ctl in zip(RANDOM_CONTROLLERS, ctls, strict=True):
-                ep = run_episode(scn, ctl, radius=RADIUS, max_time_s=6.0 * size)
-                discs, movers = obstacles_met(scn, ep)
-                rows.append(TrialRow(size, trial, name, scn.grid.obstacle_rate, ep.reached,
-                                     ep.collisions, ep.length_m, ep.time_s, ep.contacts,
-                                     ep.contact_speeds, discs, movers))
+                done[name] = _trial(scn, size, trial, name, ctl, dressed=True)
+            rows.extend(done.values())
+            if clear_pairs and done["fusion"].success and done["improved DWA"].success:
+                clear = replace(scn, unknown=np.zeros((0, 3)), movers=())
+                rows.append(_trial(clear, size, trial, "fusion",
+                                   FusionController(clear.grid, clear.goal), dressed=False))
+                rows.append(_trial(clear, size, trial, "improved DWA",
+                                   DwaController(clear.grid, clear.goal, config=DwaConfig()),
+                                   dressed=False))
             if progress is not None:
                 progress(f"{size} x {size} map {trial + 1}/{maps_per_size} "
                          f"({time.perf_counter() - t0:.1f} s)")
     return rows
+
+
+def _trial(scn: Scenario, size: int, trial: int, name: str, ctl: Controller, *,
+           dressed: bool) -> TrialRow:
+    """One controller's drive on one random map (6 s per metre of map side)."""
+    ep = run_episode(scn, ctl, radius=RADIUS, max_time_s=6.0 * size)
+    discs, movers = obstacles_met(scn, ep)
+    return TrialRow(size, trial, name, scn.grid.obstacle_rate, ep.reached, ep.collisions,
+                    ep.length_m, ep.time_s, ep.contacts, ep.contact_speeds, discs, movers,
+                    dressed)

@@ -23,12 +23,21 @@ from agvfleet.reports.paper import (
     wilson_interval,
     write_markdown,
 )
-from agvfleet.reports.paper_study import PAPER, compare, pct, run_all
+from agvfleet.reports.paper_study import (
+    PAPER,
+    ClearPairs,
+    clear_pairs,
+    compare,
+    pct,
+    run_all,
+    study_tables,
+)
 from planner.dwa import Obstacles
 from planner.global_planner import plan_path
 from sim.paper.experiments import (
     RANDOM_CONTROLLERS,
     Layout,
+    TrialRow,
     layouts,
     obstacles_met,
     paper_scenario,
@@ -292,6 +301,55 @@ def test_the_fusion_beats_traditional_dwa_on_random_maps() -> None:
     assert rate["fusion"] >= 0.7
     assert rate["fusion"] > rate["traditional DWA"]
     assert rate["fusion"] > rate["improved DWA"]
+
+
+def test_a_paired_map_is_driven_again_without_its_discs_and_movers() -> None:
+    # seed 3's first 20 x 20 map: the fusion and improved DWA both succeed on it
+    rows = random_study(1, sizes=(20,), seed=3, clear_pairs=True)
+    dressed = {r.controller: r for r in rows if r.dressed}
+    clear = {r.controller: r for r in rows if not r.dressed}
+    assert set(dressed) == set(RANDOM_CONTROLLERS)
+    assert dressed["fusion"].success and dressed["improved DWA"].success
+    assert set(clear) == {"fusion", "improved DWA"}
+    # nothing unknown on the map: nothing met, and nothing to go round or wait for
+    assert all(r.discs_met == r.movers_met == 0 for r in clear.values())
+    assert clear["fusion"].time_s < dressed["fusion"].time_s
+    assert clear["fusion"].length_m < dressed["fusion"].length_m
+    # without clear_pairs (the default) the study drives each map once per controller
+    assert all(r.dressed for r in random_study(1, sizes=(20,), seed=3))
+
+
+def _row(trial: int, ctl: str, length: float, time_s: float, *, dressed: bool = True,
+         ok: bool = True) -> TrialRow:
+    return TrialRow(20, trial, ctl, 0.2, ok, 0, length, time_s, dressed=dressed)
+
+
+def test_clear_pairs_compare_the_maps_with_all_four_drives() -> None:
+    rows = [
+        # map 0: all four drives succeed
+        _row(0, "fusion", 30.0, 40.0), _row(0, "improved DWA", 28.0, 35.0),
+        _row(0, "fusion", 26.0, 28.0, dressed=False),
+        _row(0, "improved DWA", 27.0, 33.0, dressed=False),
+        # map 1: likewise
+        _row(1, "fusion", 34.0, 50.0), _row(1, "improved DWA", 33.0, 45.0),
+        _row(1, "fusion", 30.0, 32.0, dressed=False),
+        _row(1, "improved DWA", 31.0, 37.0, dressed=False),
+        # map 2: DWA alone fails without the obstacles: not compared
+        _row(2, "fusion", 20.0, 20.0), _row(2, "improved DWA", 20.0, 20.0),
+        _row(2, "fusion", 19.0, 19.0, dressed=False),
+        _row(2, "improved DWA", 9.0, 120.0, dressed=False, ok=False),
+        # map 3: the fusion failed with them: not a pair, never driven again
+        _row(3, "fusion", 5.0, 120.0, ok=False), _row(3, "improved DWA", 25.0, 30.0),
+    ]
+    assert clear_pairs(rows, 20) == ClearPairs(
+        2, fusion_with=(32.0, 45.0), fusion_without=(28.0, 30.0), dwa_with=(30.5, 40.0),
+        dwa_without=(29.0, 35.0), fusion_cost=(4.0, 15.0), dwa_cost=(1.5, 5.0))
+    assert clear_pairs(rows, 50) is None
+    # the drives without obstacles stay out of the study's own tables
+    table, paired, _bars, _scatters = study_tables(rows)
+    fusion_row = next(r for r in table.rows if r[1] == "fusion")
+    assert fusion_row[2] == "4"  # runs: the four dressed maps, not the clear drives
+    assert next(r for r in paired.rows if r[1] == "fusion vs improved DWA")[2] == "3"
 
 
 def test_run_all_rejects_zero_maps(tmp_path: Path) -> None:
