@@ -303,13 +303,17 @@ def _speeds(rows: list[RunRow], colors: tuple[str, ...]) -> SeriesPanel:
                        {r.name: c for r, c in zip(rows, colors, strict=False)})
 
 
+MapKey = tuple[int, int]
+"""A random map: its seed and its index among that seed's maps of its size."""
+
+
 def _by_trial(rows: list[TrialRow], size: int, ctl: str, *, dressed: bool = True
-              ) -> dict[int, TrialRow]:
-    return {r.trial: r for r in rows
+              ) -> dict[MapKey, TrialRow]:
+    return {(r.seed, r.trial): r for r in rows
             if r.size == size and r.controller == ctl and r.dressed == dressed}
 
 
-def _both_succeeded(a: dict[int, TrialRow], b: dict[int, TrialRow]) -> list[int]:
+def _both_succeeded(a: dict[MapKey, TrialRow], b: dict[MapKey, TrialRow]) -> list[MapKey]:
     """The trials (of :func:`_by_trial`) on which both controllers succeeded: the pairs
     the paired table and the text compare."""
     return [t for t in a if a[t].success and t in b and b[t].success]
@@ -351,11 +355,12 @@ def clear_pairs(study: list[TrialRow], size: int) -> ClearPairs | None:
     if not maps:
         return None
 
-    def med(rows: dict[int, TrialRow]) -> tuple[float, float]:
+    def med(rows: dict[MapKey, TrialRow]) -> tuple[float, float]:
         return (_median([rows[t].length_m for t in maps]),
                 _median([rows[t].time_s for t in maps]))
 
-    def cost(dressed: dict[int, TrialRow], clear: dict[int, TrialRow]) -> tuple[float, float]:
+    def cost(dressed: dict[MapKey, TrialRow], clear: dict[MapKey, TrialRow]
+             ) -> tuple[float, float]:
         return (_median([dressed[t].length_m - clear[t].length_m for t in maps]),
                 _median([dressed[t].time_s - clear[t].time_s for t in maps]))
 
@@ -520,11 +525,23 @@ def _fusion_figure(out: Path, name: str, lay: Layout, rows: list[RunRow]) -> str
     return name
 
 
-def run_all(out_dir: Path, *, maps_per_size: int = 60, seed: int = 1,
+STUDY_SEEDS = (1, 2, 3)
+"""The random-map study's seeds by default: one seed's paired maps are too few to tell
+planners a few percent apart."""
+
+
+def _seed_list(seeds: tuple[int, ...]) -> str:
+    return ", ".join(str(s) for s in seeds)
+
+
+def run_all(out_dir: Path, *, maps_per_size: int = 60, seeds: tuple[int, ...] = STUDY_SEEDS,
             progress: Callable[[str], None] | None = None) -> Path:
-    """Run everything and write ``out_dir/REPORT.md`` and its figures; returns the report path."""
+    """Run everything and write ``out_dir/REPORT.md`` and its figures; returns the report
+    path. The random-map study draws ``maps_per_size`` maps of each size from each seed."""
     if maps_per_size < 1:
         raise ValueError(f"maps per size must be >= 1, got {maps_per_size}")
+    if not seeds:
+        raise ValueError("the random-map study needs at least one seed")
     say = progress or (lambda _msg: None)
     out_dir.mkdir(parents=True, exist_ok=True)
     maps = layouts()
@@ -535,8 +552,8 @@ def run_all(out_dir: Path, *, maps_per_size: int = 60, seed: int = 1,
     dwa_rows = {m: table_dwa(maps[m]) for m in driven}
     say("Table 3: improved A* alone, improved DWA alone, fusion")
     t3 = {m: table3(maps[m]) for m in driven}
-    say(f"random maps: {maps_per_size} per size")
-    study = random_study(maps_per_size, seed=seed, clear_pairs=True, progress=say)
+    say(f"random maps: {maps_per_size} per size and seed, seeds {_seed_list(seeds)}")
+    study = random_study(maps_per_size, seeds=seeds, clear_pairs=True, progress=say)
 
     fig6 = _fig6(out_dir, plans, maps)
     fig7 = [_dwa_figure(out_dir, "fig7_dwa.png", maps["R"], dwa_rows["R"]),
@@ -630,11 +647,12 @@ def run_all(out_dir: Path, *, maps_per_size: int = 60, seed: int = 1,
                                       t3_note) for m, rows in t3.items()), t3_cmp),
                 figures=tuple(fig9)),
         Section("Beyond the paper: random maps",
-                f"{maps_per_size} seeded random maps of each size (20 x 20 and 50 x 50, 1 m "
+                f"{maps_per_size * len(seeds)} seeded random maps of each size ({maps_per_size}"
+                f" from each of the seeds {_seed_list(seeds)}; 20 x 20 and 50 x 50, 1 m "
                 "cells, obstacle rate drawn from [10 %, 25 %]), start at cell (1, 1), goal at "
                 "the opposite corner; 2 unknown discs and 1 mover on 20 x 20, 5 and 3 on "
                 "50 x 50, on and across the improved A* path (radius 0.3 to 0.5 m, movers "
-                f"0.3 to 0.8 m/s). Seed {seed}; each map from its own child stream; the "
+                "0.3 to 0.8 m/s). Each map from its own child stream of its seed; the "
                 "three controllers drive the same maps.",
                 tables=(table, paired) if clear is None else (table, paired, clear),
                 figures=("random_study.png", "random_paired.png")),

@@ -136,8 +136,9 @@ class RunRow:
 
 @dataclass(frozen=True)
 class TrialRow:
-    """One random-map trial of one controller; ``dressed`` False: the same map driven
-    again without its unknown discs and movers (see :func:`random_study`)."""
+    """One random-map trial of one controller: map ``trial`` of its size drawn from
+    ``seed``; ``dressed`` False: the same map driven again without its unknown discs and
+    movers (see :func:`random_study`)."""
 
     size: int
     trial: int
@@ -152,6 +153,7 @@ class TrialRow:
     discs_met: int = 0
     movers_met: int = 0
     dressed: bool = True
+    seed: int = 1
 
     @property
     def success(self) -> bool:
@@ -348,57 +350,69 @@ def obstacles_met(scn: Scenario, ep: Episode, *, within_m: float = MET_WITHIN_M
     return discs, movers
 
 
-def random_study(maps_per_size: int, *, sizes: tuple[int, ...] = (20, 50), seed: int = 1,
-                 clear_pairs: bool = False,
+def random_study(maps_per_size: int, *, sizes: tuple[int, ...] = (20, 50),
+                 seeds: tuple[int, ...] = (1,), clear_pairs: bool = False,
                  progress: Callable[[str], None] | None = None) -> list[TrialRow]:
     """The fusion planner against improved and classic DWA on ``maps_per_size`` random maps
-    of each size (the controllers of :data:`RANDOM_CONTROLLERS`, on the same maps).
+    of each size for each of ``seeds`` (the controllers of :data:`RANDOM_CONTROLLERS`, on
+    the same maps).
 
-    Map ``i`` of size ``n`` comes from its own child stream of ``seed``, so adding maps
-    never changes the earlier ones. Time limits: 6 s per metre of map side. With
+    Map ``i`` of size ``n`` comes from its own child stream of its seed, so adding maps
+    or seeds never changes the others. Time limits: 6 s per metre of map side. With
     ``clear_pairs``, a map on which the fusion and improved DWA both succeeded is driven
     again by those two without its unknown discs and movers (rows with ``dressed``
     False): what dealing with them cost each, measured on the same map.
     """
+    if not seeds:
+        raise ValueError("the random study needs at least one seed")
     rows: list[TrialRow] = []
-    root = np.random.SeedSequence(seed)
-    for size, seq in zip(sizes, root.spawn(len(sizes)), strict=True):
-        for trial, child in enumerate(seq.spawn(maps_per_size)):
-            rng = np.random.default_rng(child)
-            scn = None
-            for _ in range(50):  # bounded: a map without a path is drawn again
-                scn = _random_scenario(rng, size)
-                if scn is not None:
-                    break
-            if scn is None:
-                continue
-            t0 = time.perf_counter()
-            ctls: tuple[Controller, ...] = (
-                FusionController(scn.grid, scn.goal),
-                DwaController(scn.grid, scn.goal, config=DwaConfig()),
-                DwaController(scn.grid, scn.goal, config=DwaConfig(mode="classic")))
-            done: dict[str, TrialRow] = {}
-            for name, ctl in zip(RANDOM_CONTROLLERS, ctls, strict=True):
-                done[name] = _trial(scn, size, trial, name, ctl, dressed=True)
-            rows.extend(done.values())
-            if clear_pairs and done["fusion"].success and done["improved DWA"].success:
-                clear = replace(scn, unknown=np.zeros((0, 3)), movers=())
-                rows.append(_trial(clear, size, trial, "fusion",
-                                   FusionController(clear.grid, clear.goal), dressed=False))
-                rows.append(_trial(clear, size, trial, "improved DWA",
-                                   DwaController(clear.grid, clear.goal, config=DwaConfig()),
-                                   dressed=False))
-            if progress is not None:
-                progress(f"{size} x {size} map {trial + 1}/{maps_per_size} "
-                         f"({time.perf_counter() - t0:.1f} s)")
+    for seed in seeds:
+        root = np.random.SeedSequence(seed)
+        for size, seq in zip(sizes, root.spawn(len(sizes)), strict=True):
+            for trial, child in enumerate(seq.spawn(maps_per_size)):
+                rng = np.random.default_rng(child)
+                scn = None
+                for _ in range(50):  # bounded: a map without a path is drawn again
+                    scn = _random_scenario(rng, size)
+                    if scn is not None:
+                        break
+                if scn is None:
+                    continue
+                t0 = time.perf_counter()
+                rows += _study_map(scn, size, seed, trial, clear_pairs=clear_pairs)
+                if progress is not None:
+                    progress(f"seed {seed}, {size} x {size} map {trial + 1}/{maps_per_size} "
+                             f"({time.perf_counter() - t0:.1f} s)")
     return rows
 
 
-def _trial(scn: Scenario, size: int, trial: int, name: str, ctl: Controller, *,
+def _study_map(scn: Scenario, size: int, seed: int, trial: int, *, clear_pairs: bool
+               ) -> list[TrialRow]:
+    """Each controller of :data:`RANDOM_CONTROLLERS` on one random map; with
+    ``clear_pairs``, a map the fusion and improved DWA both succeeded on is driven again
+    by those two without its unknown discs and movers."""
+    ctls: tuple[Controller, ...] = (
+        FusionController(scn.grid, scn.goal),
+        DwaController(scn.grid, scn.goal, config=DwaConfig()),
+        DwaController(scn.grid, scn.goal, config=DwaConfig(mode="classic")))
+    done = {name: _trial(scn, size, seed, trial, name, ctl, dressed=True)
+            for name, ctl in zip(RANDOM_CONTROLLERS, ctls, strict=True)}
+    rows = list(done.values())
+    if clear_pairs and done["fusion"].success and done["improved DWA"].success:
+        clear = replace(scn, unknown=np.zeros((0, 3)), movers=())
+        rows.append(_trial(clear, size, seed, trial, "fusion",
+                           FusionController(clear.grid, clear.goal), dressed=False))
+        rows.append(_trial(clear, size, seed, trial, "improved DWA",
+                           DwaController(clear.grid, clear.goal, config=DwaConfig()),
+                           dressed=False))
+    return rows
+
+
+def _trial(scn: Scenario, size: int, seed: int, trial: int, name: str, ctl: Controller, *,
            dressed: bool) -> TrialRow:
     """One controller's drive on one random map (6 s per metre of map side)."""
     ep = run_episode(scn, ctl, radius=RADIUS, max_time_s=6.0 * size)
     discs, movers = obstacles_met(scn, ep)
     return TrialRow(size, trial, name, scn.grid.obstacle_rate, ep.reached, ep.collisions,
                     ep.length_m, ep.time_s, ep.contacts, ep.contact_speeds, discs, movers,
-                    dressed)
+                    dressed, seed)

@@ -264,13 +264,19 @@ def test_paper_command_rejects_bad_arguments(tmp_path: Path,
     afile.write_text("x")
     assert main(["paper", "--out", str(afile)]) == 1
     assert "is not a folder" in capsys.readouterr().err
+    for seeds, error in (("3-1", "runs backwards"), ("one", "is not a seed or a range"),
+                         ("2,-4", "a seed is a number >= 0")):
+        assert main(["paper", "--seeds", seeds, "--out", str(tmp_path)]) == 1
+        assert error in capsys.readouterr().err
+    assert not (tmp_path / "REPORT.md").exists()
 
 
 @pytest.mark.slow
 @pytest.mark.timeout(1200)  # the whole report: every study of the paper
 def test_agvfleet_paper_writes_the_report_and_its_figures(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["paper", "--out", str(tmp_path), "--maps", "2", "--quiet"]) == 0
+    assert main(["paper", "--out", str(tmp_path), "--maps", "2", "--seeds", "1,2",
+                 "--quiet"]) == 0
     report = Path(capsys.readouterr().out.strip())
     assert report == tmp_path / "REPORT.md"
     text = report.read_text()
@@ -278,6 +284,7 @@ def test_agvfleet_paper_writes_the_report_and_its_figures(
                     "## Beyond the paper", "## Where we differ"):
         assert heading in text
     assert "not recovered" not in text
+    assert "4 seeded random maps of each size (2 from each of the seeds 1, 2" in text
     assert "reconstruction" in text
     # the paper's values beside ours, with the percent changes both ways
     for value in ("17.556", "16.728", "19.255", "16.401", "19.575", "33.93", "16.617",
@@ -295,7 +302,7 @@ def test_agvfleet_paper_writes_the_report_and_its_figures(
 @pytest.mark.slow
 @pytest.mark.timeout(900)  # eight random maps per size, each controller on each
 def test_the_fusion_beats_traditional_dwa_on_random_maps() -> None:
-    rows = random_study(8, seed=3)
+    rows = random_study(8, seeds=(3,))
     rate = {c: np.mean([r.success for r in rows if r.controller == c])
             for c in RANDOM_CONTROLLERS}
     assert rate["fusion"] >= 0.7
@@ -305,7 +312,7 @@ def test_the_fusion_beats_traditional_dwa_on_random_maps() -> None:
 
 def test_a_paired_map_is_driven_again_without_its_discs_and_movers() -> None:
     # seed 3's first 20 x 20 map: the fusion and improved DWA both succeed on it
-    rows = random_study(1, sizes=(20,), seed=3, clear_pairs=True)
+    rows = random_study(1, sizes=(20,), seeds=(3,), clear_pairs=True)
     dressed = {r.controller: r for r in rows if r.dressed}
     clear = {r.controller: r for r in rows if not r.dressed}
     assert set(dressed) == set(RANDOM_CONTROLLERS)
@@ -316,7 +323,7 @@ def test_a_paired_map_is_driven_again_without_its_discs_and_movers() -> None:
     assert clear["fusion"].time_s < dressed["fusion"].time_s
     assert clear["fusion"].length_m < dressed["fusion"].length_m
     # without clear_pairs (the default) the study drives each map once per controller
-    assert all(r.dressed for r in random_study(1, sizes=(20,), seed=3))
+    assert all(r.dressed for r in random_study(1, sizes=(20,), seeds=(3,)))
 
 
 def _row(trial: int, ctl: str, length: float, time_s: float, *, dressed: bool = True,
