@@ -13,6 +13,13 @@ must fit before the first contact along the rollout. With the reaction term
 the rule is recursively feasible: braking on the present arc is always sampled,
 and it stays admissible next period, so an AGV that starts admissible is never
 left without a safe command by the known map (a newly seen obstacle still can).
+A moving obstacle adds that the braking manoeuvre itself keep clear of it
+(improved mode). Where the AGV, standing where it is, would be in a moving
+obstacle's way within the horizon, braking keeps nothing clear: if some
+candidates, holding their yaw rate and speeding up to the speed cap, keep clear
+of the walls and of every sensed obstacle over the horizon, those (that can
+stop before a wall) are the admissible ones instead; if none does, the rule
+above stands.
 
 Scores (each term divided by its sum over the admissible candidates, as in
 Fox et al. and the paper's sources, then weighted):
@@ -74,6 +81,7 @@ from planner.dwa_kernel import (
     P_REACH,
     P_STA_RANGE,
     P_V0,
+    P_V_CAP,
     P_V_MAX,
     P_W0,
     P_W_DYN,
@@ -546,6 +554,7 @@ def dwa_step(grid: GridMap | DwaMap | None, pose: tuple[float, float, float],
     p[P_X:P_GY + 1] = (x, y, th, v_lo, v_hi, w_lo, w_hi, gx, gy)
     p[P_REACH:P_HAS_NEXT + 1] = (target_reach, nx, ny, 0.0 if next_target is None else 1.0)
     p[P_W0], p[P_V0] = w0, v0
+    p[P_V_CAP] = cfg.max_speed if speed_cap is None else min(cfg.max_speed, speed_cap)
     packed = obstacles.packed() if obstacles is not None and len(obstacles) else _NO_OBSTACLES
     steps = ws.shape[0]
     table, traj = ws.table, np.empty((steps + 1, 3))

@@ -58,7 +58,8 @@ P_CTRL_DT = 28
 P_W0 = 29
 P_V0 = 30
 P_MARGIN = 31
-N_PARAMS = 32
+P_V_CAP = 32
+N_PARAMS = 33
 
 # Inside a margin already (pushed there, or a person stepped up): the margin shrinks to
 # the present distance less this (m), so that moving away, or turning on the spot, stays
@@ -217,6 +218,35 @@ def _rollouts(p: npt.NDArray[np.float64], vs: npt.NDArray[np.float64],
             for j in range(n_w):
                 xk[i * n_w + j] = x0 + v * px[j]
                 yk[i * n_w + j] = y0 + v * py[j]
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _flee_rollouts(p: npt.NDArray[np.float64], vs: npt.NDArray[np.float64],
+                   ws: npt.NDArray[np.float64], dt: float, accel: float, v_max: float,
+                   xs: npt.NDArray[np.float64], ys: npt.NDArray[np.float64]) -> None:
+    """Every candidate's positions (``xs[k, c]`` at time ``k dt``) when it holds its yaw
+    rate and speeds up from its speed at ``accel`` to ``v_max``: the way out of a mover's
+    way that the constant-speed rollouts of a crawling AGV do not show."""
+    n_v = vs.shape[0]
+    n_w = ws.shape[0]
+    steps = xs.shape[0] - 1
+    for i in range(n_v):
+        for j in range(n_w):
+            c = i * n_w + j
+            x = p[P_X]
+            y = p[P_Y]
+            xs[0, c] = x
+            ys[0, c] = y
+            v = max(vs[i], 0.0)
+            for k in range(1, steps + 1):
+                th = p[P_TH] + ws[j] * ((k - 0.5) * dt)
+                v_next = min(v + accel * dt, v_max)
+                d = 0.5 * (v + v_next) * dt
+                x += d * math.cos(th)
+                y += d * math.sin(th)
+                v = v_next
+                xs[k, c] = x
+                ys[k, c] = y
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -494,6 +524,41 @@ def _braking_gap(xs: npt.NDArray[np.float64], ys: npt.NDArray[np.float64], c: in
 
 
 @numba.njit(cache=True, error_model="numpy")
+def _escapes(p: npt.NDArray[np.float64], vs: npt.NDArray[np.float64],
+             ws: npt.NDArray[np.float64], dt: float, steps: int, has_map: bool,
+             padded_clearance: npt.NDArray[np.float64], obstacles: npt.NDArray[np.float64],
+             radius: float, out: npt.NDArray[np.bool_]) -> None:
+    """Which candidates, holding their yaw rate and speeding up to the speed cap
+    (:func:`_flee_rollouts`), keep clear of the walls and of every sensed obstacle (each
+    on its stretch, as in :func:`_obstacle_pass`) over the horizon."""
+    K = vs.shape[0] * ws.shape[0]
+    fx = np.empty((steps + 1, K))
+    fy = np.empty((steps + 1, K))
+    _flee_rollouts(p, vs, ws, dt, p[P_BRAKE], p[P_V_CAP], fx, fy)
+    cx = np.empty(steps + 1)
+    cy = np.empty(steps + 1)
+    spread = np.empty(steps + 1)
+    _spread(fx, fy, cx, cy, spread)
+    hit = np.full(K, steps + 1, np.int64)
+    gap = np.full(K, np.inf)
+    if has_map:
+        c0 = _clearance(padded_clearance, p, p[P_X], p[P_Y])
+        _static_pass(padded_clearance, p, fx, fy, static_guard(c0, radius, p[P_MARGIN]),
+                     0.0, cx, cy, spread, np.full(K, -1, np.int64), gap, hit)
+    d2 = np.empty(K)
+    for o in range(obstacles.shape[0]):
+        ox = obstacles[o, 0]
+        oy = obstacles[o, 1]
+        d0 = math.hypot(p[P_X] - ox, p[P_Y] - oy)
+        r_sum = obstacles[o, 4] + radius
+        rj = r_sum if d0 >= r_sum else d0 - INSIDE_CREEP_M
+        _obstacle_pass(fx, fy, cx, cy, spread, ox, oy, obstacles[o, 2], obstacles[o, 3], rj,
+                       0.0, dt, gap, hit, d2)
+    for c in range(K):
+        out[c] = hit[c] > steps
+
+
+@numba.njit(cache=True, error_model="numpy")
 def dwa_kernel(p: npt.NDArray[np.float64], n_v: int, n_w: int, steps: int, mode: int,
                padded_clearance: npt.NDArray[np.float64], has_map: bool,
                obstacles: npt.NDArray[np.float64], xs: npt.NDArray[np.float64],
@@ -572,6 +637,7 @@ def dwa_kernel(p: npt.NDArray[np.float64], n_v: int, n_w: int, steps: int, mode:
 
     # ---- sensed obstacles, moving ones along their velocity (improved mode)
     n_obs = obstacles.shape[0]
+    in_way = False
     if n_obs > 0:
         reach_all = max(abs(p[P_V_LO]), abs(p[P_V_HI])) * horizon
         cap = dyn_range if predict else sta_range
@@ -604,6 +670,19 @@ def dwa_kernel(p: npt.NDArray[np.float64], n_v: int, n_w: int, steps: int, mode:
                     profiled = True
                 _braking_pass(xs, ys, vs, n_w, at, until, cx, cy, spread, ox, oy, ovx, ovy,
                               rj, dt, brake_hit)
+                # where it stands, the AGV is in this one's way within the horizon
+                sx = ovx * horizon
+                sy = ovy * horizon
+                in_way |= _to_stretch2(p[P_X] - ox, p[P_Y] - oy, sx, sy,
+                                       1.0 / (sx * sx + sy * sy)) < rj * rj
+
+    # ---- in a mover's way, no braking keeps clear of it: the candidates that speed out
+    # of every sensed obstacle's way and the walls' over the horizon, if any
+    escapes = np.zeros(K, np.bool_)
+    if in_way:
+        _escapes(p, vs, ws, dt, steps, has_map, padded_clearance, obstacles, radius,
+                 escapes)
+    escaping = escapes.any()
 
     # ---- raw terms and admissibility
     for i in range(n_v):
@@ -651,9 +730,15 @@ def dwa_kernel(p: npt.NDArray[np.float64], n_v: int, n_w: int, steps: int, mode:
             # reaction: what is admissible now still has an admissible successor next period
             stop = abs(v) * p[P_CTRL_DT] + v * v / (2.0 * p[P_BRAKE]) if p[P_BRAKE] > 0 else \
                 (0.0 if v == 0.0 else np.inf)
-            # moving obstacles: the braking manoeuvre itself must keep clear of them
-            out[c, C_ADM] = 1.0 if (stop <= free_sta and stop <= free_still
-                                    and not brake_hit[c]) else 0.0
+            if escaping:
+                # in a mover's way no braking keeps clear of it: a candidate that speeds
+                # out of its way does
+                out[c, C_ADM] = 1.0 if stop <= free_sta and escapes[c] else 0.0
+            else:
+                # moving obstacles: the braking manoeuvre itself must keep clear of them
+                out[c, C_ADM] = 1.0 if (stop <= free_sta and stop <= free_still
+                                        and not brake_hit[c]) else 0.0
+
 
     # ---- normalise each term by its sum over the admissible candidates, weight, pick
     s_head = 0.0

@@ -106,6 +106,48 @@ def _braking_meets(traj: list[tuple[float, float, float]], v: float, cfg: DwaCon
     return False
 
 
+def _in_way(pose: tuple[float, float, float], obs: Obstacles, cfg: DwaConfig) -> bool:
+    """Whether the AGV, standing where it is, is in a moving obstacle's way (its stretch
+    over the horizon comes within the contact distance)."""
+    x0, y0, _ = pose
+    horizon = cfg.rollout_steps * cfg.rollout_dt
+    for o in range(len(obs)):
+        ox, oy = float(obs.xy[o, 0]), float(obs.xy[o, 1])
+        vx, vy = float(obs.velocity[o, 0]), float(obs.velocity[o, 1])
+        if (vx, vy) == (0.0, 0.0):
+            continue
+        rj, d0 = float(obs.radius[o]) + cfg.guard_radius, math.hypot(x0 - ox, y0 - oy)
+        rj = rj if d0 >= rj else d0 - INSIDE_CREEP_M
+        if _to_stretch(x0, y0, ox, oy, vx, vy, horizon) < rj:
+            return True
+    return False
+
+
+def _escapes(grid: GridMap | None, pose: tuple[float, float, float], v: float, w: float,
+             obs: Obstacles, cfg: DwaConfig, cap: float, sta_radius: float) -> bool:
+    """Whether holding ``w`` and speeding up from ``v`` at the braking rate to ``cap``
+    keeps clear of the walls and every obstacle's stretch over the horizon."""
+    x, y, th0 = pose
+    dt = cfg.rollout_dt
+    speed = max(v, 0.0)
+    for k in range(1, cfg.rollout_steps + 1):
+        th = th0 + w * ((k - 0.5) * dt)
+        nxt = min(speed + cfg.max_accel * dt, cap)
+        step = 0.5 * (speed + nxt) * dt
+        x, y, speed = x + step * math.cos(th), y + step * math.sin(th), nxt
+        if grid is not None and _clearance_at(grid, x, y) - sta_radius < 0:
+            return False
+        for o in range(len(obs)):
+            ox, oy = float(obs.xy[o, 0]), float(obs.xy[o, 1])
+            rj, d0 = float(obs.radius[o]) + cfg.guard_radius, math.hypot(pose[0] - ox,
+                                                                          pose[1] - oy)
+            rj = rj if d0 >= rj else d0 - INSIDE_CREEP_M
+            if _to_stretch(x, y, ox, oy, float(obs.velocity[o, 0]),
+                           float(obs.velocity[o, 1]), k * dt) < rj:
+                return False
+    return True
+
+
 def _stop_distance(v: float, cfg: DwaConfig) -> float:
     """Metres to stop from ``v`` after one control period of reaction."""
     if cfg.max_accel == 0:
@@ -130,7 +172,9 @@ def dwa_step_loop(grid: GridMap | None, pose: tuple[float, float, float],
     x0, y0, _ = pose
     c0 = _clearance_at(grid, x0, y0)
     sta_radius = static_guard(c0, radius, cfg.safety_margin)
-    rows: list[tuple[float, float, float, float, float, float, bool]] = []
+    rows: list[tuple[float, float, float, float, float, float, bool, bool, bool]] = []
+    in_way = improved and _in_way(pose, obs, cfg)
+    cap = cfg.max_speed if speed_cap is None else min(cfg.max_speed, speed_cap)
     n_v, n_w = cfg.v_samples, cfg.w_samples
     ws = [w_lo if n_w == 1 else w_lo + (w_hi - w_lo) * j / (n_w - 1) for j in range(n_w)]
     # braking on the present circle is always a sample (see snap_present_yaw_rate)
@@ -184,10 +228,16 @@ def dwa_step_loop(grid: GridMap | None, pose: tuple[float, float, float],
             err = (err + math.pi) % (2 * math.pi) - math.pi
             free = min(math.inf if h > steps else abs(v) * (h - 1) * cfg.rollout_dt
                        for h in (hit_sta, hit_still))
+            free_sta = math.inf if hit_sta > steps else abs(v) * (hit_sta - 1) * cfg.rollout_dt
             heading = (math.pi - abs(err)) / math.pi
+            escapes = in_way and _escapes(grid, pose, v, w, obs, cfg, cap, sta_radius)
             rows.append((v, w, heading, max(v, 0.0) / cfg.max_speed,
                          max(sta_gap, 0.0), max(dyn_gap, 0.0),
-                         _stop_distance(v, cfg) <= free and not brakes_into))
+                         _stop_distance(v, cfg) <= free and not brakes_into,
+                         escapes, _stop_distance(v, cfg) <= free_sta))
+    if any(r[7] for r in rows):
+        # in a mover's way: the candidates that speed out of it are the admissible ones
+        rows = [(*r[:6], r[7] and r[8], r[7], r[8]) for r in rows]
     ok = [r for r in rows if r[6]]
     sums = [sum(r[q] for r in ok) for q in (2, 3, 4, 5)]
     weights = (cfg.heading_weight, cfg.velocity_weight,

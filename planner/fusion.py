@@ -378,7 +378,7 @@ class FusionPlanner(Watchdog, Escapes):
             return self._brake(here, vel, "tracking", "stopping the back-off before driving",
                                events)
         # the turn onto the target is capped towards the path node, not the look-ahead
-        # point: that lies 1 to 3 m ahead, and from beside the path (a disc passed) the
+        # point: that lies 1 to 3.5 m ahead, and from beside the path (a disc passed) the
         # arc onto it is tight enough to hold the AGV at a crawl until it is back on it
         turn_to = target if escape is not None else node
         cap = self._people_cap(x, y, th, obs, rows,

@@ -79,14 +79,14 @@ class FusionConfig:
     creep_speed_mps: float = 0.1
     corner_error_m: float = 0.15
     carrot_min_m: float = 1.0
-    carrot_time_s: float = 1.5
-    carrot_max_m: float = 3.0
+    carrot_time_s: float = 2.0
+    carrot_max_m: float = 3.5
     approach_radius_m: float = 1.0
     turn_in_place_rad: float = 1.2
     tight_turn_rad: float = 0.3
     start_turn_rad: float = 0.3
     blocked_lookahead_m: float = 4.0
-    blocked_after_s: float = 1.5
+    blocked_after_s: float = 0.75
     static_speed_mps: float = 0.1
     off_path_m: float = 1.5
     stuck_after_s: float = 10.0

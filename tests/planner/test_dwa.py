@@ -272,3 +272,79 @@ def test_a_walker_met_head_on_is_stood_for_at_the_sight_speed() -> None:
     gap_fast, _, v_fast = _close_in(_lane(), (2.0, 0.0, 0.0), 1.5, np.array([2.0 + 5.3, 0.0]),
                                     np.array([-1.3, 0.0]), yields=False, seconds=6.0)
     assert gap_fast <= 0.0 and v_fast > 0.0
+
+
+def _walked_at(pose: tuple[float, float, float], v0: float, w0: float,
+               mover_from: tuple[float, float], mover_vel: tuple[float, float], *,
+               target: tuple[float, float], grid: GridMap | None = None,
+               seconds: float = 4.0) -> tuple[float, float, float]:
+    """Drive the DWA towards ``target`` while a mover that does not avoid walks at
+    ``mover_vel``; returns the smallest gap between them (m), the AGV's top speed and its
+    speed at that smallest gap (m/s)."""
+    local = DwaMap.from_grid(grid) if grid is not None else None
+    v, w = v0, w0
+    m = np.array(mover_from, float)
+    vel = np.array(mover_vel, float)
+    gap, top, v_at = math.inf, v0, v0
+    for _ in range(round(seconds / DT)):
+        obs = Obstacles.from_points([m], velocities=[vel], radii=0.3)
+        res = dwa_step(local, pose, (v, w), target, obs)
+        v, w = res.v, res.w
+        pose, m, top = arc_pose(*pose, v, w, DT), m + vel * DT, max(top, v)
+        now = math.hypot(pose[0] - m[0], pose[1] - m[1]) - 0.6
+        if now < gap:
+            gap, v_at = now, v
+    return gap, top, v_at
+
+
+def test_an_agv_slowing_in_a_movers_way_speeds_out_of_it_instead() -> None:
+    # a mover that does not avoid walks at 0.42 m/s diagonally into the way of an AGV
+    # turning at 0.36 m/s: every braking manoeuvre ends where the mover walks, and
+    # braking on (the rule elsewhere) leaves the AGV standing there to be walked into;
+    # speeding out of the mover's way keeps clear of it
+    for dy in (1.0, 1.2):
+        gap, top, _ = _walked_at((0.0, 0.0, 0.72), 0.36, -0.24, (-0.33, dy),
+                                 (0.29, -0.31), target=(9.55, 2.96))
+        assert gap > 0.0
+        assert top > 1.0
+
+
+def test_with_no_way_out_of_a_movers_way_the_agv_still_brakes_to_stand_before_it() -> None:
+    # head-on in a one-lane aisle: every way out meets the mover or a wall, so the
+    # braking rule stands, and the AGV is at rest by the time the mover (who does not
+    # avoid) walks into it, or keeps clear
+    for start in (2.0, 3.0, 4.0):
+        gap, _, v_at = _walked_at((0.0, 0.0, 0.0), 0.5, 0.0, (start, 0.0), (-0.8, 0.0),
+                                  target=(20.0, 0.0), grid=_lane(width_m=1.25), seconds=4.0)
+        assert gap > 0.0 or v_at == 0.0
+
+
+def test_the_way_out_of_a_movers_way_is_the_compiled_and_the_loop_dwas_alike() -> None:
+    rng = np.random.default_rng(11)
+    in_way = 0
+    for _ in range(30):
+        blocked = rng.random((16, 16)) < 0.1
+        blocked[6:10, 6:10] = False
+        grid = GridMap.from_blocked(blocked)
+        pose = (8.0, 8.0, float(rng.uniform(-3, 3)))
+        vel = (float(rng.uniform(0.0, 0.6)), float(rng.uniform(-0.3, 0.3)))
+        # a mover 1.5 to 3 m off, walking at the AGV (give or take 0.3 rad)
+        bearing = rng.uniform(-math.pi, math.pi)
+        dist = rng.uniform(1.5, 3.0)
+        at = (pose[0] + dist * math.cos(bearing), pose[1] + dist * math.sin(bearing))
+        head = bearing + math.pi + rng.uniform(-0.3, 0.3)
+        speed = rng.uniform(0.4, 1.2)
+        obs = Obstacles.from_points([at], velocities=[[speed * math.cos(head),
+                                                       speed * math.sin(head)]], radii=0.3)
+        fast = dwa_step(grid, pose, vel, (15.0, 15.0), obs)
+        slow = dwa_step_loop(grid, pose, vel, (15.0, 15.0), obs)
+        assert fast.stopped == (slow.v is None)
+        if not fast.stopped:
+            assert (fast.v, fast.w) == (slow.v, slow.w)
+            assert fast.admissible == slow.admissible
+        # the mover's stretch over the 3 s horizon reaches the AGV where it stands
+        ux, uy = obs.velocity[0] * 3.0
+        ax, ay = pose[0] - at[0], pose[1] - at[1]
+        u = min(max((ax * ux + ay * uy) / (ux * ux + uy * uy), 0.0), 1.0)
+        in_way += math.hypot(ax - u * ux, ay - u * uy) < 0.3 + DwaConfig().guard_radius
+    assert in_way >= 15  # most cases drawn are in the mover's way, where the rule applies
