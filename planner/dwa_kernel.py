@@ -33,6 +33,7 @@ __all__ = [
     "N_PARAMS",
     "bilinear_padded",
     "braking_yaw_rate",
+    "contact_distance",
     "dwa_kernel",
     "snap_present_yaw_rate",
     "static_guard",
@@ -72,6 +73,17 @@ INSIDE_CREEP_M = 1e-9
 # and the heading term does not turn it away; it would stand until its recovery gave up, and
 # for good at a lane's corner. Deeper than the floor so made, nothing may close in at all.
 MARGIN_DIP_FRACTION = 0.4
+
+
+@numba.njit(cache=True, inline="always")
+def contact_distance(x: float, y: float, ox: float, oy: float, obstacle_radius: float,
+                     radius: float) -> float:
+    """The centre distance (m) under which a footprint of ``radius`` at (x, y) counts as
+    in contact with an obstacle at (ox, oy): the radii summed, or, already closer than
+    that, the present distance less ``INSIDE_CREEP_M``."""
+    d0 = math.hypot(x - ox, y - oy)
+    r_sum = obstacle_radius + radius
+    return r_sum if d0 >= r_sum else d0 - INSIDE_CREEP_M
 
 
 @numba.njit(cache=True)
@@ -549,9 +561,7 @@ def _escapes(p: npt.NDArray[np.float64], vs: npt.NDArray[np.float64],
     for o in range(obstacles.shape[0]):
         ox = obstacles[o, 0]
         oy = obstacles[o, 1]
-        d0 = math.hypot(p[P_X] - ox, p[P_Y] - oy)
-        r_sum = obstacles[o, 4] + radius
-        rj = r_sum if d0 >= r_sum else d0 - INSIDE_CREEP_M
+        rj = contact_distance(p[P_X], p[P_Y], ox, oy, obstacles[o, 4], radius)
         _obstacle_pass(fx, fy, cx, cy, spread, ox, oy, obstacles[o, 2], obstacles[o, 3], rj,
                        0.0, dt, gap, hit, d2)
     for c in range(K):
@@ -651,8 +661,7 @@ def dwa_kernel(p: npt.NDArray[np.float64], n_v: int, n_w: int, steps: int, mode:
             ovx = obstacles[o, 2] if predict else 0.0
             ovy = obstacles[o, 3] if predict else 0.0
             d0 = math.hypot(p[P_X] - ox, p[P_Y] - oy)
-            r_sum = obstacles[o, 4] + radius
-            rj = r_sum if d0 >= r_sum else d0 - INSIDE_CREEP_M
+            rj = contact_distance(p[P_X], p[P_Y], ox, oy, obstacles[o, 4], radius)
             travel = math.hypot(ovx, ovy) * horizon
             if d0 - reach_all - travel > rj + cap:
                 continue  # never within range of any candidate

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from planner.dwa import DwaConfig, Obstacles, dynamic_window, refine_grid
-from planner.dwa_kernel import INSIDE_CREEP_M, braking_yaw_rate, static_guard
+from planner.dwa_kernel import braking_yaw_rate, contact_distance, static_guard
 from planner.grid import GridMap
 
 __all__ = ["ReferenceChoice", "dwa_step_loop"]
@@ -116,8 +116,7 @@ def _in_way(pose: tuple[float, float, float], obs: Obstacles, cfg: DwaConfig) ->
         vx, vy = float(obs.velocity[o, 0]), float(obs.velocity[o, 1])
         if (vx, vy) == (0.0, 0.0):
             continue
-        rj, d0 = float(obs.radius[o]) + cfg.guard_radius, math.hypot(x0 - ox, y0 - oy)
-        rj = rj if d0 >= rj else d0 - INSIDE_CREEP_M
+        rj = contact_distance(x0, y0, ox, oy, float(obs.radius[o]), cfg.guard_radius)
         if _to_stretch(x0, y0, ox, oy, vx, vy, horizon) < rj:
             return True
     return False
@@ -130,6 +129,11 @@ def _escapes(grid: GridMap | None, pose: tuple[float, float, float], v: float, w
     x, y, th0 = pose
     dt = cfg.rollout_dt
     speed = max(v, 0.0)
+    others = [(float(obs.xy[o, 0]), float(obs.xy[o, 1]), float(obs.velocity[o, 0]),
+               float(obs.velocity[o, 1]),
+               contact_distance(x, y, float(obs.xy[o, 0]), float(obs.xy[o, 1]),
+                                float(obs.radius[o]), cfg.guard_radius))
+              for o in range(len(obs))]
     for k in range(1, cfg.rollout_steps + 1):
         th = th0 + w * ((k - 0.5) * dt)
         nxt = min(speed + cfg.max_accel * dt, cap)
@@ -137,13 +141,8 @@ def _escapes(grid: GridMap | None, pose: tuple[float, float, float], v: float, w
         x, y, speed = x + step * math.cos(th), y + step * math.sin(th), nxt
         if grid is not None and _clearance_at(grid, x, y) - sta_radius < 0:
             return False
-        for o in range(len(obs)):
-            ox, oy = float(obs.xy[o, 0]), float(obs.xy[o, 1])
-            rj, d0 = float(obs.radius[o]) + cfg.guard_radius, math.hypot(pose[0] - ox,
-                                                                          pose[1] - oy)
-            rj = rj if d0 >= rj else d0 - INSIDE_CREEP_M
-            if _to_stretch(x, y, ox, oy, float(obs.velocity[o, 0]),
-                           float(obs.velocity[o, 1]), k * dt) < rj:
+        for ox, oy, vx, vy, rj in others:
+            if _to_stretch(x, y, ox, oy, vx, vy, k * dt) < rj:
                 return False
     return True
 
@@ -204,8 +203,7 @@ def dwa_step_loop(grid: GridMap | None, pose: tuple[float, float, float],
                 ox, oy = float(obs.xy[o, 0]), float(obs.xy[o, 1])
                 vx, vy = (float(obs.velocity[o, 0]), float(obs.velocity[o, 1])) if improved \
                     else (0.0, 0.0)
-                rj, d0 = float(obs.radius[o]) + radius, math.hypot(x0 - ox, y0 - oy)
-                rj = rj if d0 >= rj else d0 - INSIDE_CREEP_M
+                rj = contact_distance(x0, y0, ox, oy, float(obs.radius[o]), radius)
                 for k in range(1, steps + 1):
                     # anywhere from here to where its velocity takes it (it may stop)
                     d = _to_stretch(traj[k][0], traj[k][1], ox, oy, vx, vy,
