@@ -58,8 +58,12 @@ What it does, in order:
    copy of the map (:class:`~planner.obstacle_memory.ObstacleMemory`, which
    forgets a stamp once the obstacle has gone), or when the AGV is more than
    ``off_path_m`` from the path. Replans are at least ``replan_retry_s`` apart.
-   A blocked way with no way round is kept: the DWA stops short of the obstacle
-   and the watchdog takes over. An obstacle within 0.3 m of one stamped already
+   The way round keeps ``stamp_berth_m`` more room from the stamped obstacles than
+   the footprint needs, where that costs little length (``berth_detour``,
+   ``berth_detour_m``): a path that grazes an unknown obstacle has the DWA slow
+   down past it (its unknown-obstacle term scores the gap up to 2 m). A blocked
+   way with no way round is kept: the DWA stops short of the obstacle and the
+   watchdog takes over. An obstacle within 0.3 m of one stamped already
    does not count as blocking: the path in force was planned round it, and planning
    again would find the same way (the DWA passes it).
 5. Watches progress and recovers when stuck (:mod:`planner.fusion_watchdog`):
@@ -158,6 +162,11 @@ _FILLET_TRIES = 6
 # a sensed obstacle this close (m) to a stamped one is the one the path was planned round
 _PLANNED_ROUND_M = 0.3
 
+
+def _cells_length(cells: npt.NDArray[np.int64]) -> float:
+    """The length of a path over grid cells (N, 2), in cells."""
+    steps = np.diff(cells, axis=0)
+    return float(np.hypot(steps[:, 0], steps[:, 1]).sum())
 
 
 class FusionPlanner(Watchdog, Escapes):
@@ -504,8 +513,13 @@ class FusionPlanner(Watchdog, Escapes):
                                 rows[:, 1] - rows[blocker, 1]) <= cfg.stamp_radius_m
                 self._memory.stamp(rows[near], slow_mps=cfg.static_speed_mps, t=t)
             grid = self._memory.grid()
+            berth = 0.0
             try:
                 cells = self._search(grid, start, goal)
+                wide = self._wide_way(start, goal, cells)
+                if wide is not None:
+                    grid, cells = wide
+                    berth = cfg.stamp_berth_m
             except (NoPathError, InvalidEndpointError) as exc:
                 self._failed_reason = f"no global path ({why}): {exc}"
                 events.append(self._failed_reason)
@@ -516,7 +530,7 @@ class FusionPlanner(Watchdog, Escapes):
             except PlannerError as exc:  # a search budget: keep what we had
                 events.append(f"planning failed ({why}): {exc}")
                 return False
-            path = self._path_from(grid, cells, here, events)
+            path = self._path_from(grid, cells, here, events, berth)
             blocker = -1 if len(rows) == 0 or attempt == _RESTAMPS else first_blocking(
                 xy[0], xy[1], path, 1, rows, cfg.static_speed_mps, math.inf,
                 cfg.dwa.robot_radius, self._memory.discs, _PLANNED_ROUND_M)
@@ -524,7 +538,7 @@ class FusionPlanner(Watchdog, Escapes):
                 break
         self._path = path
         self._suffix = suffix_lengths(path)
-        self._smooth(path)
+        self._smooth(path, berth)
         self._index = 1
         self._replans += 1
         first = self._replans == 0
@@ -552,18 +566,42 @@ class FusionPlanner(Watchdog, Escapes):
             self._failed_search = (grid, start, goal, exc)
             raise
 
+    def _wide_way(self, start: tuple[int, int], goal: tuple[int, int],
+                  tight: npt.NDArray[np.int64]) -> tuple[GridMap, npt.NDArray[np.int64]] | None:
+        """The stamped grid with ``stamp_berth_m`` round each stamp and the A* cells over
+        it, if that way is no longer than ``tight`` (the cells found without the berth)
+        allows (``berth_detour``, ``berth_detour_m``); None where there is no stamp, the
+        berth covers an endpoint, or it leaves no such way."""
+        cfg = self.config
+        if cfg.stamp_berth_m <= 0.0 or not len(self._memory):
+            return None
+        grid = self._memory.grid(cfg.stamp_berth_m)
+        blocked = grid.blocked
+        if blocked[start[1], start[0]] or blocked[goal[1], goal[0]]:
+            return None  # snapped out of the berth, the way would start or end elsewhere
+        try:
+            cells = self._search(grid, start, goal)
+        except (NoPathError, InvalidEndpointError):
+            return None
+        limit = (1.0 + cfg.berth_detour) * _cells_length(tight) \
+            + cfg.berth_detour_m / grid.resolution
+        return (grid, cells) if _cells_length(cells) <= limit else None
+
     def _path_from(self, grid: GridMap, cells: npt.NDArray[np.int64],
-                   here: npt.NDArray[np.float64], events: list[str]) -> npt.NDArray[np.float64]:
+                   here: npt.NDArray[np.float64], events: list[str],
+                   berth: float) -> npt.NDArray[np.float64]:
         """The path (read-only (M, 2) m) from ``here`` over the smoothed searched cells to
-        the exact goal."""
+        the exact goal, keeping the footprint's clearance from the walls and that plus
+        ``berth`` (m) from the stamped obstacles."""
         world = self.grid.cells_to_world(smooth_path(grid, cells))
         need = self.config.dwa.guard_radius + self.config.footprint_margin_m
-        if not all(self._segment_clear(world[i], world[i + 1], need)
+        discs = self._plan_discs(berth)
+        if not all(self._segment_clear(world[i], world[i + 1], need, discs)
                    for i in range(1, len(world) - 1)):
             # The smoothed path may pass an obstacle corner closer than the footprint
             # allows (smoothing only keeps off the vertex itself): pull the string again
             # over the searched cells, with the footprint's clearance as the test.
-            world = self._keypoints(self.grid.cells_to_world(cells), need)
+            world = self._keypoints(self.grid.cells_to_world(cells), need, discs)
             events.append("smoothed path too close for the footprint: key points re-pulled")
         # the first waypoint is the start cell; the goal is the exact goal point
         pts = world[1:] if len(world) > 1 else world
@@ -585,22 +623,36 @@ class FusionPlanner(Watchdog, Escapes):
         return search(grid, s, g, workspace=self._search_ws).cells
 
     def _segment_clear(self, a: npt.NDArray[np.float64], b: npt.NDArray[np.float64],
-                       need: float) -> bool:
-        """Whether the known map and the stamped obstacles leave ``need`` metres of
-        clearance all along a -> b (the search kept off the stamps; a straight segment
-        must too)."""
+                       need: float, discs: npt.NDArray[np.float64] | None = None) -> bool:
+        """Whether the known map and the stamped obstacles (or ``discs``, (D, 3) x, y,
+        radius m, in their place) leave ``need`` metres of clearance all along a -> b (the
+        search kept off the stamps; a straight segment must too)."""
         ox, oy, c, s, res = self._geom
         return bool(segment_clear(self._field, ox, oy, c, s, res, float(a[0]), float(a[1]),
-                                  float(b[0]), float(b[1]), need, self._memory.discs))
+                                  float(b[0]), float(b[1]), need,
+                                  self._memory.discs if discs is None else discs))
 
-    def _keypoints(self, cells: npt.NDArray[np.float64], need: float) -> npt.NDArray[np.float64]:
+    def _plan_discs(self, berth: float) -> npt.NDArray[np.float64]:
+        """The stamped obstacles as a path being made keeps off them: radii grown by
+        ``berth`` (m)."""
+        discs = self._memory.discs
+        if berth <= 0.0 or not len(discs):
+            return discs
+        grown = discs.copy()
+        grown[:, 2] += berth
+        return grown
+
+    def _keypoints(self, cells: npt.NDArray[np.float64], need: float,
+                   discs: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
         """Greedy string pulling over cell centres: from each key point, the farthest
-        following cell reachable by a segment with ``need`` metres of clearance."""
+        following cell reachable by a segment with ``need`` metres of clearance from the
+        walls and from ``discs``."""
         keys = [0]
         i = 0
         while i < len(cells) - 1:
             j = i + 1
-            while j + 1 < len(cells) and self._segment_clear(cells[i], cells[j + 1], need):
+            while j + 1 < len(cells) and self._segment_clear(cells[i], cells[j + 1], need,
+                                                             discs):
                 j += 1
             keys.append(j)
             i = j
@@ -738,18 +790,19 @@ class FusionPlanner(Watchdog, Escapes):
                                     dwa.max_accel,
                                     dwa.control_period, cap))
 
-    def _smooth(self, path: npt.NDArray[np.float64]) -> None:
+    def _smooth(self, path: npt.NDArray[np.float64], berth: float) -> None:
         """Round each inner node of ``path`` with the widest circular arc that keeps the
         path's clearance (the footprint radius plus ``footprint_margin_m``, from the walls
-        and the stamped obstacles) and takes at most half of each segment it joins (all of
-        the first and of the last), and sample the result every 0.1 m with the top speed
-        the AGV can drive there: ``yaw_rate * radius`` on an arc, braking in time for the
-        next one (:func:`~planner.fusion_kernel.speed_profile`). A corner with no room for
-        an arc keeps its point, driven as fast as an arc that rounds it within
-        ``corner_error_m`` allows (the AGV swings out by that much at most)."""
+        and, ``berth`` farther, the stamped obstacles) and takes at most half of each
+        segment it joins (all of the first and of the last), and sample the result every
+        0.1 m with the top speed the AGV can drive there: ``yaw_rate * radius`` on an arc,
+        braking in time for the next one (:func:`~planner.fusion_kernel.speed_profile`).
+        A corner with no room for an arc keeps its point, driven as fast as an arc that
+        rounds it within ``corner_error_m`` allows (the AGV swings out by that much at most)."""
         cfg = self.config
         dwa = cfg.dwa
         need = dwa.guard_radius + cfg.footprint_margin_m
+        discs = self._plan_discs(berth)
         m = len(path)
         pts: list[npt.NDArray[np.float64]] = [path[0]]
         node: list[int] = [1]
@@ -763,7 +816,7 @@ class FusionPlanner(Watchdog, Escapes):
                 radius.append(math.inf)
 
         for k in range(1, m - 1):
-            arc = self._fillet(path, k, need)
+            arc = self._fillet(path, k, need, discs)
             if arc is None:
                 straight(pts[-1], path[k], k)
                 radius[-1] = self._corner_radius(path, k)
@@ -796,11 +849,12 @@ class FusionPlanner(Watchdog, Escapes):
         excess = 1.0 / math.cos(min(turn, 3.0) / 2.0) - 1.0
         return math.inf if excess <= 1e-12 else self.config.corner_error_m / excess
 
-    def _fillet(self, path: npt.NDArray[np.float64], k: int, need: float
-                ) -> tuple[npt.NDArray[np.float64], float] | None:
+    def _fillet(self, path: npt.NDArray[np.float64], k: int, need: float,
+                discs: npt.NDArray[np.float64]) -> tuple[npt.NDArray[np.float64], float] | None:
         """The arc rounding node k of ``path``: its samples (from where it leaves the
         incoming segment to where it joins the outgoing one) and radius (m), or None if
-        no arc keeps ``need`` metres of clearance (or the node is no corner)."""
+        no arc keeps ``need`` metres of clearance from the walls and ``discs`` (or the
+        node is no corner)."""
         a, p, b = path[k - 1], path[k], path[k + 1]
         d_in, d_out = p - a, b - p
         l_in, l_out = math.hypot(*d_in), math.hypot(*d_out)
@@ -823,7 +877,7 @@ class FusionPlanner(Watchdog, Escapes):
             phi0 = math.atan2(start[1] - centre[1], start[0] - centre[0])
             phis = phi0 + side * turn * np.linspace(0.0, 1.0, n)
             samples = centre + r * np.column_stack([np.cos(phis), np.sin(phis)])
-            if all(self._segment_clear(samples[i], samples[i + 1], need)
+            if all(self._segment_clear(samples[i], samples[i + 1], need, discs)
                    for i in range(n - 1)):
                 return samples, r
         return None

@@ -38,7 +38,11 @@ class FusionConfig:
     ``blocked_retry_s`` and replans, again and again. ``give_up_after_s``: None never
     gives up; a number gives up (mode ``failed``) after that long without progress.
     ``stamp_radius_m``: slow obstacles this close to one blocking the way are stamped with
-    it. ``forget_after_s``, ``forget_near_m``: when a stamped obstacle is forgotten
+    it. ``stamp_berth_m``: a replan round stamped obstacles leaves them this much more
+    room than the footprint needs, where that way round is no longer than
+    ``1 + berth_detour`` times the tight one plus ``berth_detour_m`` (else it takes the
+    tight one): a path that grazes an obstacle the DWA scores as near makes the DWA slow
+    down past it. ``forget_after_s``, ``forget_near_m``: when a stamped obstacle is forgotten
     (:class:`~planner.obstacle_memory.ObstacleMemory`). ``sight_range_m``: how far the
     AGV's sensor sees (m, from its centre); with it, the top speed is one from which the
     AGV stands, ``sight_margin_m`` short, before an obstacle first seen at that range and
@@ -100,6 +104,9 @@ class FusionConfig:
     give_up_after_s: float | None = None
     replan_retry_s: float = 2.0
     stamp_radius_m: float = 2.0
+    stamp_berth_m: float = 0.5
+    berth_detour: float = 0.1
+    berth_detour_m: float = 1.0
     forget_after_s: float = 60.0
     forget_near_m: float = 2.5
     sight_range_m: float | None = None

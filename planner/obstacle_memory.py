@@ -96,7 +96,8 @@ class ObstacleMemory:
         self._discs = np.zeros((0, 3))
         self._seen = np.zeros(0)
         self._keep = np.zeros(0, dtype=bool)
-        self._grid: GridMap | None = plan_grid
+        # the stamped grids built since the stamps last changed, by berth (m)
+        self._grids: dict[float, GridMap] = {}
 
     def __len__(self) -> int:
         return len(self._discs)
@@ -134,7 +135,7 @@ class ObstacleMemory:
         self._seen = np.array(seen, dtype=np.float64)
         if len(discs) > before or grew:
             self._keep = np.ones(len(self._discs), dtype=bool)
-            self._grid = None
+            self._grids.clear()
         return len(discs) - before
 
     def update(self, x: float, y: float, obstacles: FloatArray, *, slow_mps: float,
@@ -150,7 +151,7 @@ class ObstacleMemory:
         self._discs = self._discs[keep]
         self._seen = self._seen[keep]
         self._keep = np.ones(len(self._discs), dtype=bool)
-        self._grid = None
+        self._grids.clear()
         return True
 
     def clear(self) -> None:
@@ -159,24 +160,25 @@ class ObstacleMemory:
             self._discs = np.zeros((0, 3))
             self._seen = np.zeros(0)
             self._keep = np.zeros(0, dtype=bool)
-            self._grid = None
+            self._grids.clear()
 
-    def grid(self) -> GridMap:
+    def grid(self, berth_m: float = 0.0) -> GridMap:
         """The plan grid with every stamp, grown by the footprint and half a cell (a cell
-        whose centre is that close to an obstacle has its footprint touch it); the
-        plan grid itself (the same object) when there is no stamp."""
-        if self._grid is None:
+        whose centre is that close to an obstacle has its footprint touch it) and by
+        ``berth_m`` more (room a plan leaves round what it did not expect); the plan grid
+        itself (the same object) when there is no stamp."""
+        if not len(self._discs):
+            return self.base
+        grid = self._grids.get(berth_m)
+        if grid is None:
             base = self.base
-            if not len(self._discs):
-                self._grid = base
-            else:
-                cells = base.cells.copy()
-                blocked = np.zeros(cells.shape, dtype=bool)
-                res = base.resolution
-                fxy = np.array([base.world_to_cell_float(x, y)
-                                for x, y in self._discs[:, :2].tolist()])
-                reach = (self._discs[:, 2] + self.footprint_m + 0.5 * res) / res
-                stamp_discs(blocked, np.column_stack([fxy, reach]))
-                cells[blocked] = OCCUPIED
-                self._grid = base.with_cells(cells)
-        return self._grid
+            cells = base.cells.copy()
+            blocked = np.zeros(cells.shape, dtype=bool)
+            res = base.resolution
+            fxy = np.array([base.world_to_cell_float(x, y)
+                            for x, y in self._discs[:, :2].tolist()])
+            reach = (self._discs[:, 2] + self.footprint_m + berth_m + 0.5 * res) / res
+            stamp_discs(blocked, np.column_stack([fxy, reach]))
+            cells[blocked] = OCCUPIED
+            grid = self._grids[berth_m] = base.with_cells(cells)
+        return grid

@@ -33,6 +33,7 @@ from agvfleet.reports.paper import (
 )
 from planner.dwa import DwaConfig
 from planner.fusion_kernel import suffix_lengths
+from planner.fusion_types import FusionConfig
 from sim.paper.experiments import (
     MET_WITHIN_M,
     RADIUS,
@@ -783,7 +784,9 @@ def _differences(plans: list[PlanRow], dwa_rows: dict[str, list[RunRow]],
         "  The fusion drives a smoothed path (arcs at its key points) with a speed profile "
         "from the 0.7 rad/s yaw rate, aims its DWA at a point ahead on it, caps its speed "
         "for turning onto the path node it heads for, gives way to a mover crossing the "
-        "path ahead and plans round an unknown disc that blocks its way once per disc; "
+        "path ahead and plans round an unknown disc that blocks its way once per disc, "
+        f"with a berth of {FusionConfig().stamp_berth_m:g} m more than its footprint needs "
+        "where that costs little length; "
         "none of this is in the paper. Where the fusion is slower than DWA alone, that is "
         "where its time goes; DWA alone takes whatever way opens at the speed its braking "
         "distance allows.")

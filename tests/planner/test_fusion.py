@@ -626,3 +626,67 @@ def test_planners_given_one_memory_share_what_they_stamped() -> None:
     # a memory made for another plan grid is refused, with a one-line reason
     with pytest.raises(DwaInputError, match="memory must stamp the planner's own plan grid"):
         FusionPlanner(grid, (12.5, 6.0, None), memory=memory)
+
+
+def _replanned_path(cfg: FusionConfig, grid: GridMap, start: tuple[float, float, float],
+                    goal: tuple[float, float, None], scn: Scenario
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """The path in force after the first replan round what blocks it, and the poses
+    driven (the run must reach the goal without contact)."""
+    ctl = FusionController(grid, goal, config=cfg)
+    paths: list[np.ndarray] = []
+    step = ctl.step
+
+    def watch(pose: tuple[float, float, float], velocity: tuple[float, float],
+              obstacles: Obstacles, t: float) -> tuple[float, float]:
+        out = step(pose, velocity, obstacles, t)
+        if not paths and ctl.planner.replans >= 1:
+            paths.append(ctl.planner.path.copy())
+        return out
+
+    ctl.step = watch  # type: ignore[method-assign]
+    ep = run_episode(scn, ctl, radius=RADIUS, max_time_s=90.0)
+    assert ep.reached and ep.collisions == 0
+    assert paths, "the pallet blocks the first path"
+    return paths[0], ep.poses
+
+
+def _polyline_distance(path: np.ndarray, x: float, y: float) -> float:
+    a, b = path[:-1], path[1:]
+    ab = b - a
+    u = np.clip(((x - a[:, 0]) * ab[:, 0] + (y - a[:, 1]) * ab[:, 1])
+                / np.maximum((ab ** 2).sum(axis=1), 1e-12), 0.0, 1.0)
+    return float(np.hypot(a[:, 0] + u * ab[:, 0] - x, a[:, 1] + u * ab[:, 1] - y).min())
+
+
+def test_a_plan_round_a_pallet_leaves_it_a_berth_where_there_is_room() -> None:
+    grid = _open_room()
+    start, goal = (2.5, 6.0, 0.0), (17.5, 6.0, None)
+    pallet = Obstacles.from_points([[10.0, 6.0]], radii=0.5)  # on the straight way
+    cfg = FusionConfig()
+    need = cfg.dwa.guard_radius + cfg.footprint_margin_m
+    gaps = {}
+    for berth in (cfg.stamp_berth_m, 0.0):
+        planner = FusionPlanner(grid, goal, config=replace(cfg, stamp_berth_m=berth))
+        planner.step(start, (0.0, 0.0), pallet, t=0.0)
+        assert len(planner.memory) == 1  # the first plan ran into it and went round
+        gaps[berth] = _polyline_distance(planner.path, 10.0, 6.0) - 0.5 - need
+    assert gaps[cfg.stamp_berth_m] >= cfg.stamp_berth_m
+    assert 0.0 <= gaps[0.0] < cfg.stamp_berth_m
+
+
+def test_the_berth_is_not_bought_with_a_long_way_round() -> None:
+    # two aisles joined at both ends; a pallet in the lower one leaves room to pass it,
+    # but not with the berth: the way round by the upper aisle is 6 m longer
+    blocked = np.zeros((9, 20), bool)
+    blocked[0, :] = blocked[-1, :] = blocked[:, 0] = blocked[:, -1] = True
+    blocked[4, 3:17] = True
+    grid = GridMap.from_blocked(blocked)
+    start, goal = (1.5, 2.5, 0.0), (18.5, 2.5, None)
+    scn = Scenario(grid, start, goal, unknown=np.array([[10.5, 1.8, 0.5]]))
+    cfg = FusionConfig()
+    _, poses = _replanned_path(cfg, grid, start, goal, scn)
+    assert poses[:, 1].max() < 4.0  # it passed the pallet in the lower aisle
+    # allowed twice the length for the berth, it goes round by the upper aisle
+    _, poses = _replanned_path(replace(cfg, berth_detour=1.0), grid, start, goal, scn)
+    assert poses[:, 1].max() > 5.0

@@ -47,6 +47,26 @@ def test_a_slow_obstacle_is_stamped_grown_by_the_footprint_and_half_a_cell() -> 
     assert memory.grid() is stamped  # built once while the stamps stay the same
 
 
+def test_a_berth_grows_every_stamp_by_that_much_more_in_a_grid_of_its_own() -> None:
+    grid = _room()
+    memory = ObstacleMemory(grid, footprint_m=0.5)
+    assert memory.grid(0.5) is grid  # nothing stamped: no berth either
+    memory.stamp(_rows((7.5, 5.0, 0.0, 0.0, 0.3)), slow_mps=0.1, t=0.0)
+    tight, wide = memory.grid(), memory.grid(0.5)
+    assert wide is not tight and memory.grid(0.5) is wide  # each built once
+    ys, xs = np.nonzero(~grid.blocked)
+    centres = grid.cells_to_world(np.column_stack([xs, ys]))
+    d = np.hypot(centres[:, 0] - 7.5, centres[:, 1] - 5.0)
+    reach = 0.3 + 0.5 + 0.5 * RES
+    assert wide.blocked[ys[d < reach + 0.5], xs[d < reach + 0.5]].all()
+    assert not wide.blocked[ys[d >= reach + 0.5], xs[d >= reach + 0.5]].any()
+    assert not tight.blocked[ys[d >= reach], xs[d >= reach]].any()
+    # a change of the stamps makes both again
+    memory.stamp(_rows((3.0, 3.0, 0.0, 0.0, 0.3)), slow_mps=0.1, t=1.0)
+    assert memory.grid(0.5) is not wide and memory.grid() is not tight
+    assert memory.grid(0.5).blocked[ys[d < reach + 0.5], xs[d < reach + 0.5]].all()
+
+
 def test_a_stamp_seen_again_stays_and_one_not_seen_goes_after_its_time() -> None:
     memory = ObstacleMemory(_room(), footprint_m=0.5, forget_after_s=10.0, clear_range_m=2.0)
     pallet = _rows((7.5, 5.0, 0.0, 0.0, 0.0))
