@@ -821,7 +821,8 @@ def _differences(plans: list[PlanRow], dwa_rows: dict[str, list[RunRow]],
     kinds = [k for r in fus_rows for k in r.contacts]
     rest = sum(v <= 0.1 for r in fus_rows for v in r.contact_speeds)
     out.append(
-        f"  The fusion's {len(kinds)} contacts were {kinds.count('mover')} with movers "
+        f"  On the random maps of both sizes the fusion's {len(kinds)} contacts were "
+        f"{kinds.count('mover')} with movers "
         f"({rest} of all its contacts with the AGV at rest: the movers do not avoid, and at "
         f"0.4 m/s^2 an AGV cannot always get out of the way), {kinds.count('wall')} with "
         f"walls and {kinds.count('unknown')} with unknown discs. DWA alone, with no global "
