@@ -163,11 +163,6 @@ _FILLET_TRIES = 6
 _PLANNED_ROUND_M = 0.3
 
 
-def _cells_length(cells: npt.NDArray[np.int64]) -> float:
-    """The length of a path over grid cells (N, 2), in cells."""
-    steps = np.diff(cells, axis=0)
-    return float(np.hypot(steps[:, 0], steps[:, 1]).sum())
-
 
 class FusionPlanner(Watchdog, Escapes):
     """A stateful controller for one AGV driving to one goal; see the module docstring.
@@ -583,9 +578,10 @@ class FusionPlanner(Watchdog, Escapes):
             cells = self._search(grid, start, goal)
         except (NoPathError, InvalidEndpointError):
             return None
-        limit = (1.0 + cfg.berth_detour) * _cells_length(tight) \
+        # lengths in cells
+        limit = (1.0 + cfg.berth_detour) * suffix_lengths(tight.astype(np.float64))[0] \
             + cfg.berth_detour_m / grid.resolution
-        return (grid, cells) if _cells_length(cells) <= limit else None
+        return (grid, cells) if suffix_lengths(cells.astype(np.float64))[0] <= limit else None
 
     def _path_from(self, grid: GridMap, cells: npt.NDArray[np.int64],
                    here: npt.NDArray[np.float64], events: list[str],

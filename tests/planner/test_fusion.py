@@ -12,6 +12,7 @@ import pytest
 from planner.dwa import DwaInputError, Obstacles
 from planner.dwa_kernel import MARGIN_DIP_FRACTION
 from planner.fusion import FusionConfig, FusionPlanner
+from planner.fusion_kernel import polyline_distance
 from planner.grid import GridMap
 from sim.paper.controllers import FusionController
 from sim.paper.maps import paper_map_a, paper_map_b
@@ -628,35 +629,15 @@ def test_planners_given_one_memory_share_what_they_stamped() -> None:
         FusionPlanner(grid, (12.5, 6.0, None), memory=memory)
 
 
-def _replanned_path(cfg: FusionConfig, grid: GridMap, start: tuple[float, float, float],
-                    goal: tuple[float, float, None], scn: Scenario
-                    ) -> tuple[np.ndarray, np.ndarray]:
-    """The path in force after the first replan round what blocks it, and the poses
-    driven (the run must reach the goal without contact)."""
+def _driven_round(cfg: FusionConfig, grid: GridMap, goal: tuple[float, float, None],
+                  scn: Scenario) -> np.ndarray:
+    """The poses driven to the goal, which the run must reach without contact after at
+    least one replan round what blocks its way."""
     ctl = FusionController(grid, goal, config=cfg)
-    paths: list[np.ndarray] = []
-    step = ctl.step
-
-    def watch(pose: tuple[float, float, float], velocity: tuple[float, float],
-              obstacles: Obstacles, t: float) -> tuple[float, float]:
-        out = step(pose, velocity, obstacles, t)
-        if not paths and ctl.planner.replans >= 1:
-            paths.append(ctl.planner.path.copy())
-        return out
-
-    ctl.step = watch  # type: ignore[method-assign]
     ep = run_episode(scn, ctl, radius=RADIUS, max_time_s=90.0)
     assert ep.reached and ep.collisions == 0
-    assert paths, "the pallet blocks the first path"
-    return paths[0], ep.poses
-
-
-def _polyline_distance(path: np.ndarray, x: float, y: float) -> float:
-    a, b = path[:-1], path[1:]
-    ab = b - a
-    u = np.clip(((x - a[:, 0]) * ab[:, 0] + (y - a[:, 1]) * ab[:, 1])
-                / np.maximum((ab ** 2).sum(axis=1), 1e-12), 0.0, 1.0)
-    return float(np.hypot(a[:, 0] + u * ab[:, 0] - x, a[:, 1] + u * ab[:, 1] - y).min())
+    assert ctl.planner.replans >= 1, "the pallet blocks the first path"
+    return ep.poses
 
 
 def test_a_plan_round_a_pallet_leaves_it_a_berth_where_there_is_room() -> None:
@@ -670,7 +651,8 @@ def test_a_plan_round_a_pallet_leaves_it_a_berth_where_there_is_room() -> None:
         planner = FusionPlanner(grid, goal, config=replace(cfg, stamp_berth_m=berth))
         planner.step(start, (0.0, 0.0), pallet, t=0.0)
         assert len(planner.memory) == 1  # the first plan ran into it and went round
-        gaps[berth] = _polyline_distance(planner.path, 10.0, 6.0) - 0.5 - need
+        path = planner.path
+        gaps[berth] = polyline_distance(10.0, 6.0, path, 0, len(path)) - 0.5 - need
     assert gaps[cfg.stamp_berth_m] >= cfg.stamp_berth_m
     assert 0.0 <= gaps[0.0] < cfg.stamp_berth_m
 
@@ -685,8 +667,8 @@ def test_the_berth_is_not_bought_with_a_long_way_round() -> None:
     start, goal = (1.5, 2.5, 0.0), (18.5, 2.5, None)
     scn = Scenario(grid, start, goal, unknown=np.array([[10.5, 1.8, 0.5]]))
     cfg = FusionConfig()
-    _, poses = _replanned_path(cfg, grid, start, goal, scn)
+    poses = _driven_round(cfg, grid, goal, scn)
     assert poses[:, 1].max() < 4.0  # it passed the pallet in the lower aisle
     # allowed twice the length for the berth, it goes round by the upper aisle
-    _, poses = _replanned_path(replace(cfg, berth_detour=1.0), grid, start, goal, scn)
+    poses = _driven_round(replace(cfg, berth_detour=1.0), grid, goal, scn)
     assert poses[:, 1].max() > 5.0
